@@ -1,0 +1,175 @@
+"""`DOVE`: Algorithm 1 of the paper, on any gymnasium env with Box observation and action spaces.
+
+    for episode in 1..K:
+        run the deterministic policy for N steps, add the transitions to memory D      (online)
+        train the M particles on D                                        eq. (1)      ensemble.py
+        for b in 1..B:
+            s0 <- states of D, perturbed locally                                       memory.py
+            policy step: ascend J = mean(mu + beta sigma) by BPTT       eqs. (2)-(5)   rollout.py
+            value step: roll out again under the new policy, fit V to ucb   eq. (6)    value.py
+
+The policy is deterministic and never noisy: exploration comes from optimism (beta > 0) alone.
+All randomness comes from streams spawned from np.random.SeedSequence(config.seed).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from dove_ref.adam import AdamState, adam_init, adam_step
+from dove_ref.checks import action_box, as_f64, box_space, check_loss, observation_scale
+from dove_ref.config import Config
+from dove_ref.ensemble import fit_model
+from dove_ref.memory import Memory, initial_states
+from dove_ref.mlp import Params, forward, trainable_keys
+from dove_ref.networks import init_model, init_policy, init_value
+from dove_ref.rollout import ucb_rollout, ucb_rollout_backward
+from dove_ref.value import value_loss
+
+Progress = Callable[[str, int, int], None]
+"""on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
+
+
+class DOVE:
+    """The agent: networks, optimiser states, memory and RNG streams, trained by `train`."""
+
+    def __init__(self, observation_space: object, action_space: object, config: Config | None = None):
+        self.config = cfg = Config() if config is None else config
+        self.observation_space = box_space(observation_space, "observation_space")
+        self.action_space = box_space(action_space, "action_space")
+        self.obs_scale = observation_scale(observation_space)
+        centre, half_range = action_box(action_space)
+        n, m = self.obs_scale.shape[0], centre.shape[0]
+        init_rng, self.start_rng, self.reset_rng, *self.member_rngs = [
+            np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(3 + cfg.M)
+        ]
+        self.model = init_model(init_rng, n, m, cfg)
+        self.policy = init_policy(init_rng, self.obs_scale, centre, half_range, cfg)
+        self.value = init_value(init_rng, self.obs_scale, cfg)
+        self.model_opt = adam_init(self.model, trainable_keys(self.model))
+        self.policy_opt = adam_init(self.policy, trainable_keys(self.policy))
+        self.value_opt = adam_init(self.value, trainable_keys(self.value))
+        self.memory = Memory.empty(n, m)
+        self.episode = 0
+        # floors in data units (see Config.input_std_floor, target_std_floor, perturb_floor)
+        self.input_floor = cfg.input_std_floor * np.concatenate([self.obs_scale, half_range])
+        self.target_floor = cfg.target_std_floor * np.append(self.obs_scale, 1.0)
+        self.start_floor = cfg.perturb_floor * self.obs_scale
+
+    @property
+    def adam_kwargs(self) -> dict[str, float]:
+        cfg = self.config
+        return {"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
+
+    def act(self, obs: object) -> np.ndarray:
+        """The deterministic action pi(obs): obs (n,) -> (m,), or (B, n) -> (B, m), float64."""
+        n = self.obs_scale.shape[0]
+        x = as_f64(obs, "observation")
+        if x.shape[-1:] != (n,) or x.ndim > 2:
+            raise ValueError(f"observation: expected shape ({n},) or (B, {n}), got {x.shape}")
+        return forward(self.policy, x)[0]
+
+    # --- Algorithm 1, online phase --------------------------------------------------------------------
+    def collect(self, env, on_progress: Progress | None = None) -> dict[str, float]:
+        """Run one episode with the current policy and add its transitions to memory."""
+        limit = self.config.N or getattr(getattr(env, "spec", None), "max_episode_steps", None)
+        if limit is None:
+            raise ValueError("the env has no max_episode_steps; set Config.N to bound an episode")
+        seed = int(self.reset_rng.integers(2**31))
+        obs, _ = env.reset(seed=seed)
+        s = as_f64(obs, "observation from env.reset")
+        states, actions, next_states, rewards = [], [], [], []
+        goal_steps = 0
+        for t in range(limit):
+            a = np.asarray(self.act(s), dtype=self.action_space.dtype)  # what the env is given
+            obs, r, terminated, truncated, info = env.step(a)
+            s_next = as_f64(obs, "observation from env.step")
+            states.append(s)
+            actions.append(a)
+            next_states.append(s_next)
+            rewards.append(as_f64(r, "reward from env.step"))
+            goal_steps += bool(info.get("in_goal", False))
+            s = s_next
+            if on_progress is not None and (t + 1) % 50 == 0:
+                on_progress("collect", t + 1, limit)
+            if terminated or truncated:
+                break
+        self.memory = self.memory.add(states, actions, next_states, rewards)
+        return {"return": float(np.sum(rewards)), "steps": len(rewards), "goal_steps": goal_steps}
+
+    # --- Algorithm 1, offline phase -------------------------------------------------------------------
+    def train_model(self) -> float:
+        """Eq. (1) on all of memory; returns the mean loss of the last tenth of the steps."""
+        cfg = self.config
+        self.model, self.model_opt, losses = fit_model(
+            self.model, self.model_opt, self.memory, self.member_rngs,
+            steps=cfg.model_steps, batch_size=cfg.model_batch_size, lr=cfg.model_lr,
+            input_floor=self.input_floor, target_floor=self.target_floor, adam=self.adam_kwargs,
+        )
+        return float(losses[-max(1, len(losses) // 10):].mean())
+
+    def improve(self, on_progress: Progress | None = None) -> dict[str, float]:
+        """B iterations of one policy step and one value step, eq. (6)."""
+        cfg = self.config
+        kw = {"T": cfg.T, "gamma": cfg.gamma, "beta": cfg.beta, "eps_sigma": cfg.eps_sigma}
+        J, sigma, v_loss = np.empty(cfg.B), np.empty(cfg.B), np.empty(cfg.B)
+        for b in range(cfg.B):
+            s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor)
+            out, cache = ucb_rollout(self.policy, self.model, self.value, s0, **kw)
+            J[b] = check_loss(out.J, "policy objective J (eq. 5)", f"at iteration {b}")
+            sigma[b] = out.sigma.mean()
+            grads, _ = ucb_rollout_backward(self.policy, self.model, self.value, out, cache)
+            ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J
+            self.policy, self.policy_opt = adam_step(
+                self.policy, ascent, self.policy_opt, lr=cfg.policy_lr, **self.adam_kwargs
+            )
+            target = ucb_rollout(self.policy, self.model, self.value, s0, **kw)[0].ucb
+            loss, v_grads = value_loss(self.value, s0, target)
+            v_loss[b] = check_loss(loss, "value loss (eq. 6)", f"at iteration {b}")
+            self.value, self.value_opt = adam_step(
+                self.value, v_grads, self.value_opt, lr=cfg.value_lr, **self.adam_kwargs
+            )
+            if on_progress is not None and (b + 1) % 10 == 0:
+                on_progress("policy", b + 1, cfg.B)
+        return {"J": float(J.mean()), "sigma": float(sigma.mean()), "value_loss": float(v_loss.mean())}
+
+    def train(
+        self,
+        env,
+        episodes: int | None = None,
+        *,
+        on_episode: Callable[[dict], None] | None = None,
+        on_progress: Progress | None = None,
+    ) -> list[dict]:
+        """Run Algorithm 1 for `episodes` (default Config.K) more episodes; one record per episode."""
+        self._check_env(env)
+        records = []
+        for _ in range(self.config.K if episodes is None else episodes):
+            start = time.perf_counter()
+            record = {"episode": self.episode + 1, **self.collect(env, on_progress)}
+            if on_progress is not None:
+                on_progress("model", 0, 1)
+            record["model_loss"] = check_loss(self.train_model(), "model loss (eq. 1)", f"in episode {self.episode + 1}")
+            record.update(self.improve(on_progress))
+            record["seconds"] = time.perf_counter() - start
+            self.episode += 1
+            records.append(record)
+            if on_episode is not None:
+                on_episode(record)
+        return records
+
+    def _check_env(self, env) -> None:
+        for name, ours in (("observation_space", self.observation_space), ("action_space", self.action_space)):
+            theirs = box_space(getattr(env, name), name)
+            if theirs.shape != ours.shape:
+                raise ValueError(f"env {name}: expected shape {ours.shape} (the agent's), got {theirs.shape}")
+
+    # --- the agent's whole state, for checkpoints ------------------------------------------------------
+    def networks(self) -> dict[str, Params]:
+        return {"policy": self.policy, "value": self.value, "model": self.model}
+
+    def optimisers(self) -> dict[str, AdamState]:
+        return {"policy": self.policy_opt, "value": self.value_opt, "model": self.model_opt}

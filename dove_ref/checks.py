@@ -1,0 +1,77 @@
+"""Input validation and the one float64 boundary of the package.
+
+Everything that enters `dove_ref` from outside (environment observations, actions, rewards, user
+arrays) passes through `as_f64`, which casts to float64 and rejects NaN/inf with a message that says
+what was wrong. Bad input raises `ValueError`; a diverging computation raises `DivergenceError`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+
+class DivergenceError(FloatingPointError):
+    """A training loss or objective became non-finite; the run stops instead of logging NaNs."""
+
+
+def as_f64(x: object, name: str, shape: tuple[int | None, ...] | None = None) -> np.ndarray:
+    """Cast `x` to a float64 array, checking finiteness and (optionally) the shape.
+
+    `shape` may contain None for "any size" on that axis. This is the package's float64 boundary:
+    env observations are float32, everything inside `dove_ref` is float64.
+    """
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name}: expected a numeric array, got {type(x).__name__}") from err
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, arr.shape))
+        if not ok:
+            want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+            raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
+    check_finite(arr, name)
+    return arr
+
+
+def check_finite(arr: np.ndarray, name: str) -> None:
+    """Raise ValueError if `arr` holds NaN or inf, saying how many and where the first one is."""
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(
+            f"{name}: expected finite values, found {int(bad.sum())} NaN/inf "
+            f"(first at index {first}: {arr[first]})"
+        )
+
+
+def check_loss(value: float, name: str, where: str) -> float:
+    """Stop a run whose loss is non-finite, naming the loss."""
+    if not np.isfinite(value):
+        raise DivergenceError(f"{name} became non-finite ({value}) {where}; stopping the run")
+    return float(value)
+
+
+def box_space(space: object, name: str) -> spaces.Box:
+    """Return `space` if it is a 1-d gymnasium Box, else raise ValueError."""
+    if not isinstance(space, spaces.Box):
+        raise ValueError(f"{name}: DOVE needs a gymnasium.spaces.Box, got {type(space).__name__}")
+    if len(space.shape) != 1:
+        raise ValueError(f"{name}: expected a 1-d Box, got shape {space.shape}")
+    return space
+
+
+def action_box(space: object) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half-range of a finite 1-d action Box, as float64 arrays of shape (m,)."""
+    box = box_space(space, "action_space")
+    low, high = box.low.astype(np.float64), box.high.astype(np.float64)
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
+        raise ValueError(f"action_space: expected finite bounds with high > low, got {low}..{high}")
+    return (high + low) / 2.0, (high - low) / 2.0
+
+
+def observation_scale(space: object) -> np.ndarray:
+    """Per-dimension scale of an observation Box: half-range where finite, else 1. Shape (n,)."""
+    box = box_space(space, "observation_space")
+    half = (box.high.astype(np.float64) - box.low.astype(np.float64)) / 2.0
+    return np.where(np.isfinite(half) & (half > 0), half, 1.0)

@@ -1,0 +1,140 @@
+"""`Config`: every hyperparameter of DOVE in one frozen dataclass.
+
+Field names are the paper's symbols where it has one (M, T, beta, gamma, K, N, B). The paper's
+Appendix A is not public: every default below is ours, chosen on the sparse pendulum (see
+shared notes and README), and the docstring of each field says what it was chosen for.
+
+Note on B: in the paper, and here, `B` is Algorithm 1's number of batches (policy/value iterations)
+per episode. The number of initial states in one batch is `batch_size`; array shapes such as
+`s0 (B, n)` in docstrings use B for that batch dimension.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from dove_ref.mlp import ACTIVATIONS
+
+
+@dataclass(frozen=True)
+class Config:
+    # --- Algorithm 1 -------------------------------------------------------------------------------
+    K: int = 20
+    """Episodes (Algorithm 1, outer loop). Ours: enough for the sparse pendulum to swing up and hold."""
+    N: int | None = None
+    """Environment steps per episode (Algorithm 1); None runs until the env ends the episode."""
+    B: int = 100
+    """Policy/value iterations per episode (Algorithm 1, 'for b <- 1 to B'). Ours; 50 was worse."""
+    # --- Ensemble rollouts and the UCB objective, eqs. (2)-(5) ----------------------------------------
+    M: int = 5
+    """Ensemble size: particles {f_i, r_i}, eq. (3). The paper uses M = 5 (section 7)."""
+    T: int = 10
+    """Rollout horizon of eqs. (2)-(3). Ours: 10 pendulum steps = 0.5 s (the paper: T < 0.5 s)."""
+    gamma: float = 0.99
+    """Discount factor of eqs. (2)-(3), in [0, 1)."""
+    beta: float = 2.0
+    """Optimism: eta_UCB = mu + beta * sigma, eq. (5). beta = 0 is the greedy DVE baseline."""
+    eps_sigma: float = 1e-8
+    """sigma = sqrt(var + eps_sigma) in eq. (5), so sigma's gradient exists at zero ensemble spread."""
+    batch_size: int = 128
+    """Initial states per batch (the B of array shapes s0 (B, n)), sampled from memory (Algorithm 1)."""
+    perturb_scale: float = 1.0
+    """Initial conditions: s0 = s + perturb_scale * spread * N(0, 1), s from memory (Algorithm 1)."""
+    perturb_floor: float = 0.05
+    """spread = max(std(memory), perturb_floor * observation scale), so a memory of one state at rest
+    still gives initial conditions around it (observation scale: half the Box range, or 1 if infinite)."""
+    # --- Model learning, eq. (1) -----------------------------------------------------------------------
+    model_hidden: tuple[int, ...] = (128, 128)
+    """Hidden widths of each particle's network g_i = {f_i, r_i}, eq. (1)."""
+    model_activation: str = "swish"
+    """Hidden activation of the model networks."""
+    model_lr: float = 1e-3
+    """Adam learning rate for eq. (1)."""
+    model_steps: int = 300
+    """Minibatch Adam steps on eq. (1) per episode (warm-started from the previous episode's weights)."""
+    model_batch_size: int = 256
+    """Minibatch size for eq. (1); each particle draws its own batch order."""
+    input_std_floor: float = 0.1
+    """Model input normalisation: std >= input_std_floor * scale (observation scale, action half-range)."""
+    target_std_floor: float = 0.05
+    """Model target normalisation: std >= target_std_floor * scale (observation scale for s' - s, 1 for r)."""
+    # --- Policy and optimistic value function, eq. (6) -------------------------------------------------
+    policy_hidden: tuple[int, ...] = (64, 64)
+    """Hidden widths of the deterministic policy pi_theta."""
+    policy_activation: str = "tanh"
+    """Hidden activation of the policy (its output is tanh-squashed into the action box)."""
+    policy_lr: float = 1e-3
+    """Adam learning rate for max_theta eta_UCB, eq. (6)."""
+    policy_init_scale: float = 1e-4
+    """Scale of the policy's last-layer weights at init: the initial policy produces no visible motion
+    (actions within 1e-3 of the box centre), as in the paper's pendulum (section 7.1)."""
+    value_hidden: tuple[int, ...] = (64, 64)
+    """Hidden widths of the optimistic value function V_nu."""
+    value_activation: str = "tanh"
+    """Hidden activation of the value function."""
+    value_lr: float = 1e-3
+    """Adam learning rate for min_nu (eta_UCB - V_nu(s0))^2, eq. (6)."""
+    value_init_scale: float = 1e-2
+    """Scale of the value's last-layer weights at init (V starts near 0)."""
+    value_scale: float = 1.0
+    """Output scale of V: V = value_scale * network output, so large returns need no large weights."""
+    # --- Adam (all networks) ---------------------------------------------------------------------------
+    adam_beta1: float = 0.9
+    """Adam's first-moment decay (PyTorch default)."""
+    adam_beta2: float = 0.999
+    """Adam's second-moment decay (PyTorch default)."""
+    adam_eps: float = 1e-8
+    """Adam's epsilon, added to sqrt(v_hat) (PyTorch default)."""
+    # --- Reproducibility -------------------------------------------------------------------------------
+    seed: int = 0
+    """Root seed: every random stream of a run is spawned from np.random.SeedSequence(seed)."""
+
+    def __post_init__(self) -> None:
+        positive_ints = ["K", "B", "M", "T", "batch_size", "model_steps", "model_batch_size"]
+        for name in positive_ints:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"Config.{name}: expected an integer >= 1, got {value!r}")
+        if self.N is not None and (not isinstance(self.N, int) or self.N < 1):
+            raise ValueError(f"Config.N: expected None or an integer >= 1, got {self.N!r}")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ValueError(f"Config.gamma: expected a value in [0, 1), got {self.gamma!r}")
+        if not self.beta >= 0.0:  # also rejects NaN
+            raise ValueError(f"Config.beta: expected beta >= 0 (beta = 0 is greedy), got {self.beta!r}")
+        positive = ["eps_sigma", "perturb_floor", "model_lr", "input_std_floor", "target_std_floor",
+                    "policy_lr", "policy_init_scale", "value_lr", "value_init_scale", "value_scale",
+                    "adam_eps"]
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 < value < float("inf")):
+                raise ValueError(f"Config.{name}: expected a finite value > 0, got {value!r}")
+        if not 0.0 <= self.perturb_scale < float("inf"):
+            raise ValueError(f"Config.perturb_scale: expected a finite value >= 0, got {self.perturb_scale!r}")
+        for name in ("adam_beta1", "adam_beta2"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"Config.{name}: expected a value in [0, 1), got {getattr(self, name)!r}")
+        for name in ("model_hidden", "policy_hidden", "value_hidden"):
+            widths = getattr(self, name)
+            if not isinstance(widths, tuple) or not all(isinstance(w, int) and w >= 1 for w in widths):
+                raise ValueError(f"Config.{name}: expected a tuple of integers >= 1, got {widths!r}")
+        for name in ("model_activation", "policy_activation", "value_activation"):
+            if getattr(self, name) not in ACTIVATIONS:
+                raise ValueError(
+                    f"Config.{name}: expected one of {sorted(ACTIVATIONS)}, got {getattr(self, name)!r}"
+                )
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"Config.seed: expected an integer >= 0, got {self.seed!r}")
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready dict of every field."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Config:
+        """Inverse of `to_dict`; unknown keys raise ValueError."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"Config: unknown fields {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})

@@ -1,0 +1,104 @@
+"""The model ensemble: M particles g_i = {f_i, r_i}, learned by eq. (1), stepped in rollouts.
+
+Each particle is one MLP (ensemble-stacked on axis 0) mapping [s_t, a_t] to [s_{t+1} - s_t, r_t].
+Its output scaling (out_mean, out_std) is the target normalisation, so eq. (1)'s squared error on
+normalised targets is
+
+    L_model = 1/M sum_i 1/b sum_k || (tau_k - g_i(s_k, a_k)) / out_std ||^2,   tau = [s' - s, r].
+
+Particles differ by their initial weights and by their minibatch order: each draws its batches from
+its own RNG stream (section 5.1). Training warm-starts from the previous episode's weights; the
+normalisation statistics are recomputed from the whole memory each episode, with floors.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from dove_ref.adam import AdamState, adam_step
+from dove_ref.checks import check_loss
+from dove_ref.memory import Memory
+from dove_ref.mlp import MLPCache, Params, backward, forward
+from dove_ref.normalizer import fit_normalizer
+
+
+class ModelStepCache(NamedTuple):
+    """Cache of one ensemble step: the MLP cache and the state dimension n."""
+
+    mlp: MLPCache
+    n: int
+
+
+def model_step(model: Params, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, ModelStepCache]:
+    """One step of every particle: s (M, B, n), a (M, B, m) -> s_next (M, B, n), r (M, B)."""
+    y, cache = forward(model, np.concatenate([s, a], axis=-1))
+    n = s.shape[-1]
+    return s + y[..., :n], y[..., n], ModelStepCache(cache, n)
+
+
+def model_step_backward(
+    model: Params, cache: ModelStepCache, ds_next: np.ndarray, dr: np.ndarray
+) -> tuple[Params, np.ndarray, np.ndarray]:
+    """VJP of `model_step`: (ds_next (M, B, n), dr (M, B)) -> (model grads, ds (M, B, n), da (M, B, m))."""
+    dy = np.concatenate([ds_next, dr[..., None]], axis=-1)
+    grads, dx = backward(model, cache.mlp, dy)
+    return grads, ds_next + dx[..., : cache.n], dx[..., cache.n :]
+
+
+def model_loss(
+    model: Params, s: np.ndarray, a: np.ndarray, s_next: np.ndarray, r: np.ndarray
+) -> tuple[float, Params]:
+    """Eq. (1) and its gradient. Per-particle batches: s (M, b, n), a (M, b, m), s_next (M, b, n), r (M, b)."""
+    x = np.concatenate([s, a], axis=-1)
+    target = np.concatenate([s_next - s, r[..., None]], axis=-1)
+    y, cache = forward(model, x)
+    out_std = model["out_std"]
+    resid = (y - target) / out_std
+    count = resid.shape[0] * resid.shape[1]
+    loss = float(np.sum(resid * resid) / count)
+    grads, _ = backward(model, cache, 2.0 * resid / out_std / count)
+    return loss, grads
+
+
+def refit_normalizers(model: Params, memory: Memory, input_floor: np.ndarray, target_floor: np.ndarray) -> Params:
+    """The model with in/out normalisation recomputed from all of memory (floored stds)."""
+    in_mean, in_std = fit_normalizer(np.concatenate([memory.s, memory.a], axis=1), input_floor)
+    targets = np.concatenate([memory.s_next - memory.s, memory.r[:, None]], axis=1)
+    out_mean, out_std = fit_normalizer(targets, target_floor)
+    return {**model, "in_mean": in_mean, "in_std": in_std, "out_mean": out_mean, "out_std": out_std}
+
+
+def minibatch_indices(rng: np.random.Generator, size: int, steps: int, batch: int) -> np.ndarray:
+    """(steps, batch) indices into a dataset of `size`: consecutive epochs, each a fresh permutation."""
+    epochs = -(-steps * batch // size)
+    order = np.concatenate([rng.permutation(size) for _ in range(epochs)])
+    return order[: steps * batch].reshape(steps, batch)
+
+
+def fit_model(
+    model: Params,
+    opt: AdamState,
+    memory: Memory,
+    member_rngs: list[np.random.Generator],
+    *,
+    steps: int,
+    batch_size: int,
+    lr: float,
+    input_floor: np.ndarray,
+    target_floor: np.ndarray,
+    adam: dict[str, float],
+) -> tuple[Params, AdamState, np.ndarray]:
+    """Train every particle on eq. (1) for `steps` minibatch Adam steps. Returns losses (steps,)."""
+    model = refit_normalizers(model, memory, input_floor, target_floor)
+    batch = min(batch_size, len(memory))
+    # each particle its own batch order, from its own stream (section 5.1)
+    idx = np.stack([minibatch_indices(rng, len(memory), steps, batch) for rng in member_rngs], axis=1)
+    losses = np.empty(steps)
+    for step in range(steps):
+        i = idx[step]  # (M, batch)
+        loss, grads = model_loss(model, memory.s[i], memory.a[i], memory.s_next[i], memory.r[i])
+        losses[step] = check_loss(loss, "model loss (eq. 1)", f"at model step {step}")
+        model, opt = adam_step(model, grads, opt, lr=lr, **adam)
+    return model, opt, losses

@@ -1,0 +1,75 @@
+"""The memory D of Algorithm 1, and the initial conditions sampled from it.
+
+Memory is an immutable record of transitions (s_t, a_t, s_{t+1}, r_t); `add` returns a new one.
+Initial conditions for the policy and value rollouts are "sampled from D and perturbed locally"
+(Algorithm 1, section 6):
+
+    s0 = s + perturb_scale * spread * xi,   s ~ U(D),  xi ~ N(0, I),
+    spread = max(std(D), floor)             (per dimension)
+
+The floor matters after a first episode spent at rest: D then holds one state, std(D) = 0, and without
+it every rollout would start from that one state.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from dove_ref.checks import as_f64
+
+
+class Memory(NamedTuple):
+    """Transitions: s (D, n), a (D, m), s_next (D, n), r (D,), all float64."""
+
+    s: np.ndarray
+    a: np.ndarray
+    s_next: np.ndarray
+    r: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int, m: int) -> Memory:
+        return cls(np.zeros((0, n)), np.zeros((0, m)), np.zeros((0, n)), np.zeros(0))
+
+    def __len__(self) -> int:  # type: ignore[override]
+        return self.r.shape[0]
+
+    @property
+    def dims(self) -> tuple[int, int]:
+        """(n, m): state and action dimensions."""
+        return self.s.shape[1], self.a.shape[1]
+
+    def add(self, s: object, a: object, s_next: object, r: object) -> Memory:
+        """A new memory with k more transitions: s (k, n), a (k, m), s_next (k, n), r (k,).
+
+        Raises ValueError on wrong shapes or NaN/inf, so bad data never reaches the models.
+        """
+        n, m = self.dims
+        r = as_f64(r, "memory reward r", (None,))
+        k = r.shape[0]
+        s = as_f64(s, "memory state s", (k, n))
+        a = as_f64(a, "memory action a", (k, m))
+        s_next = as_f64(s_next, "memory next state s_next", (k, n))
+        return Memory(
+            np.concatenate([self.s, s]),
+            np.concatenate([self.a, a]),
+            np.concatenate([self.s_next, s_next]),
+            np.concatenate([self.r, r]),
+        )
+
+
+def initial_states(
+    memory: Memory,
+    rng: np.random.Generator,
+    batch_size: int,
+    perturb_scale: float,
+    floor: np.ndarray,
+) -> np.ndarray:
+    """Initial conditions s0 (batch_size, n): states of D, perturbed locally (see module docstring)."""
+    if len(memory) == 0:
+        raise ValueError("initial_states: memory is empty; collect an episode first")
+    idx = rng.integers(len(memory), size=batch_size)
+    spread = np.maximum(memory.s.std(axis=0), floor)
+    noise = rng.standard_normal((batch_size, memory.s.shape[1]))
+    return memory.s[idx] + perturb_scale * spread * noise

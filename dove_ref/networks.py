@@ -1,0 +1,51 @@
+"""The three networks of DOVE, built from `Config` and the environment's spaces.
+
+    model  g_i(s, a) -> [s' - s, r]   M particles, ensemble-stacked          eq. (1), section 5.1
+    policy pi(s) -> a                 tanh into the action box, deterministic   section 4.2
+    value  V(s) -> scalar             optimistic value                          eq. (6)
+
+All three are `mlp` records. The policy and value normalise their input by the observation scale (half
+the Box range, 1 where unbounded), which is fixed; the model's normalisers are refitted from memory
+every episode (see `ensemble.refit_normalizers`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dove_ref.config import Config
+from dove_ref.mlp import Params, init_mlp
+
+
+def init_model(rng: np.random.Generator, n: int, m: int, cfg: Config) -> Params:
+    """M particles mapping [s, a] (n + m) to [s' - s, r] (n + 1); each its own initial weights."""
+    return init_mlp(rng, (n + m, *cfg.model_hidden, n + 1), hidden_activation=cfg.model_activation, members=cfg.M)
+
+
+def init_policy(
+    rng: np.random.Generator, obs_scale: np.ndarray, centre: np.ndarray, half_range: np.ndarray, cfg: Config
+) -> Params:
+    """pi(s) = centre + half_range * tanh(...): with a tiny last layer it starts at the box centre."""
+    n, m = obs_scale.shape[0], centre.shape[0]
+    return init_mlp(
+        rng,
+        (n, *cfg.policy_hidden, m),
+        hidden_activation=cfg.policy_activation,
+        output_activation="tanh",
+        last_layer_scale=cfg.policy_init_scale,
+        in_std=obs_scale,
+        out_mean=centre,
+        out_std=half_range,
+    )
+
+
+def init_value(rng: np.random.Generator, obs_scale: np.ndarray, cfg: Config) -> Params:
+    """V(s) = value_scale * network(s / obs_scale), starting near 0."""
+    return init_mlp(
+        rng,
+        (obs_scale.shape[0], *cfg.value_hidden, 1),
+        hidden_activation=cfg.value_activation,
+        last_layer_scale=cfg.value_init_scale,
+        in_std=obs_scale,
+        out_std=np.array([cfg.value_scale]),
+    )

@@ -1,0 +1,116 @@
+"""Ensemble rollouts and the UCB objective, eqs. (2)-(5), with their gradient by BPTT.
+
+From initial states s0 (B, n), every particle i rolls out T steps under the deterministic policy:
+
+    s_{i,0} = s0,  a_{i,t} = pi(s_{i,t}),  (s_{i,t+1}, r_{i,t}) = g_i(s_{i,t}, a_{i,t})
+    eta_i   = sum_{t<T} gamma^t r_{i,t} + gamma^T V(s_{i,T})                               (3)
+    mu      = 1/M sum_i eta_i,   var = 1/M sum_i (eta_i - mu)^2                            (4)
+    sigma   = sqrt(var + eps_sigma)       (eps_sigma > 0: the gradient exists at zero spread)
+    ucb     = mu + beta * sigma                                                            (5)
+    J       = 1/B sum_b ucb_b             (the policy objective of eq. (6), batch mean)
+
+`ucb_rollout_backward` returns dJ/dtheta (policy) and dJ/ds0, by backpropagation through time.
+Shapes: eta (M, B), mu/sigma/ucb (B,). The ensemble axis is first everywhere.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from dove_ref.ensemble import ModelStepCache, model_step, model_step_backward
+from dove_ref.mlp import MLPCache, Params, backward, forward
+
+
+class Rollout(NamedTuple):
+    """Outputs of eqs. (3)-(5): eta (M, B), mu (B,), sigma (B,), ucb (B,), J = mean(ucb)."""
+
+    eta: np.ndarray
+    mu: np.ndarray
+    sigma: np.ndarray
+    ucb: np.ndarray
+    J: float
+
+
+class RolloutCache(NamedTuple):
+    """Per-step caches of the policy and the models, the terminal value's cache, and the constants."""
+
+    policy: tuple[MLPCache, ...]
+    model: tuple[ModelStepCache, ...]
+    value: MLPCache
+    gamma: float
+    beta: float
+
+
+def ucb_forward(eta: np.ndarray, beta: float, eps_sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eqs. (4)-(5): eta (M, B) -> mu, sigma, ucb, each (B,). Population variance (1/M)."""
+    mu = eta.mean(axis=0)
+    var = np.mean((eta - mu) ** 2, axis=0)
+    sigma = np.sqrt(var + eps_sigma)
+    return mu, sigma, mu + beta * sigma
+
+
+def ucb_backward(eta: np.ndarray, mu: np.ndarray, sigma: np.ndarray, beta: float, d_ucb: np.ndarray) -> np.ndarray:
+    """VJP of eqs. (4)-(5): d_ucb (B,) -> d_eta (M, B).
+
+    d var / d eta_i = 2 (eta_i - mu) / M (the term through mu vanishes since sum_i (eta_i - mu) = 0),
+    d sigma / d var = 1 / (2 sigma).
+    """
+    M = eta.shape[0]
+    return d_ucb / M + (beta * d_ucb / sigma) * (eta - mu) / M
+
+
+def ucb_rollout(
+    policy: Params,
+    model: Params,
+    value: Params,
+    s0: np.ndarray,
+    *,
+    T: int,
+    gamma: float,
+    beta: float,
+    eps_sigma: float,
+) -> tuple[Rollout, RolloutCache]:
+    """Eqs. (2)-(5) for a batch of initial states s0 (B, n), on all M particles of `model`."""
+    M = model["W0"].shape[0]
+    s = np.broadcast_to(s0, (M, *s0.shape))
+    eta = np.zeros(s.shape[:2])
+    policy_caches, model_caches = [], []
+    for t in range(T):
+        a, p_cache = forward(policy, s)
+        s, r, m_cache = model_step(model, s, a)
+        eta = eta + gamma**t * r
+        policy_caches.append(p_cache)
+        model_caches.append(m_cache)
+    v, v_cache = forward(value, s)
+    eta = eta + gamma**T * v[..., 0]
+    mu, sigma, ucb = ucb_forward(eta, beta, eps_sigma)
+    cache = RolloutCache(tuple(policy_caches), tuple(model_caches), v_cache, gamma, beta)
+    return Rollout(eta, mu, sigma, ucb, float(ucb.mean())), cache
+
+
+def ucb_rollout_backward(
+    policy: Params,
+    model: Params,
+    value: Params,
+    out: Rollout,
+    cache: RolloutCache,
+    d_ucb: np.ndarray | None = None,
+) -> tuple[Params, np.ndarray]:
+    """BPTT through `ucb_rollout`: returns (dJ/d policy params, dJ/ds0 (B, n)).
+
+    With `d_ucb` (B,) given, returns the VJP of sum_b d_ucb_b * ucb_b instead of J = mean(ucb).
+    """
+    T = len(cache.model)
+    if d_ucb is None:
+        d_ucb = np.full(out.ucb.shape, 1.0 / out.ucb.shape[0])
+    d_eta = ucb_backward(out.eta, out.mu, out.sigma, cache.beta, d_ucb)
+    _, ds = backward(value, cache.value, (cache.gamma**T * d_eta)[..., None])
+    grads = {key: 0.0 for key in policy if key[0] in "Wb" and key[1:].isdigit()}
+    for t in range(T - 1, -1, -1):
+        _, ds, da = model_step_backward(model, cache.model[t], ds, cache.gamma**t * d_eta)
+        p_grads, ds_policy = backward(policy, cache.policy[t], da)
+        ds = ds + ds_policy
+        grads = {key: grads[key] + p_grads[key] for key in grads}
+    return grads, ds.sum(axis=0)
