@@ -33,6 +33,30 @@ Progress = Callable[[str, int, int], None]
 """on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
 
 
+def policy_value_step(
+    policy: Params, value: Params, model: Params, policy_opt: AdamState, value_opt: AdamState,
+    s0: np.ndarray, cfg: Config,
+) -> tuple[tuple[Params, Params, AdamState, AdamState], tuple[float, float, float]]:
+    """One iteration of Algorithm 1's inner loop on initial states s0 (B, n), eq. (6).
+
+    Policy step: ascend J = mean(ucb) by BPTT through the ensemble rollout (eqs. 2-5).
+    Value step: roll out again under the updated policy and descend mean((V(s0) - ucb)^2), ucb fixed.
+    Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, value loss).
+    """
+    kw = {"T": cfg.T, "gamma": cfg.gamma, "beta": cfg.beta, "eps_sigma": cfg.eps_sigma}
+    adam = {"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
+    out, cache = ucb_rollout(policy, model, value, s0, **kw)
+    J = check_loss(out.J, "policy objective J (eq. 5)", "in a policy step")
+    grads, _ = ucb_rollout_backward(policy, model, value, out, cache)
+    ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J
+    policy, policy_opt = adam_step(policy, ascent, policy_opt, lr=cfg.policy_lr, **adam)
+    target = ucb_rollout(policy, model, value, s0, **kw)[0].ucb
+    loss, v_grads = value_loss(value, s0, target)
+    check_loss(loss, "value loss (eq. 6)", "in a value step")
+    value, value_opt = adam_step(value, v_grads, value_opt, lr=cfg.value_lr, **adam)
+    return (policy, value, policy_opt, value_opt), (J, float(out.sigma.mean()), loss)
+
+
 class DOVE:
     """The agent: networks, optimiser states, memory and RNG streams, trained by `train`."""
 
@@ -58,11 +82,6 @@ class DOVE:
         self.input_floor = cfg.input_std_floor * np.concatenate([self.obs_scale, half_range])
         self.target_floor = cfg.target_std_floor * np.append(self.obs_scale, 1.0)
         self.start_floor = cfg.perturb_floor * self.obs_scale
-
-    @property
-    def adam_kwargs(self) -> dict[str, float]:
-        cfg = self.config
-        return {"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
 
     def act(self, obs: object) -> np.ndarray:
         """The deterministic action pi(obs): obs (n,) -> (m,), or (B, n) -> (B, m), float64."""
@@ -107,34 +126,24 @@ class DOVE:
         self.model, self.model_opt, losses = fit_model(
             self.model, self.model_opt, self.memory, self.member_rngs,
             steps=cfg.model_steps, batch_size=cfg.model_batch_size, lr=cfg.model_lr,
-            input_floor=self.input_floor, target_floor=self.target_floor, adam=self.adam_kwargs,
+            input_floor=self.input_floor, target_floor=self.target_floor,
+            adam={"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps},
         )
         return float(losses[-max(1, len(losses) // 10):].mean())
 
     def improve(self, on_progress: Progress | None = None) -> dict[str, float]:
         """B iterations of one policy step and one value step, eq. (6)."""
         cfg = self.config
-        kw = {"T": cfg.T, "gamma": cfg.gamma, "beta": cfg.beta, "eps_sigma": cfg.eps_sigma}
-        J, sigma, v_loss = np.empty(cfg.B), np.empty(cfg.B), np.empty(cfg.B)
+        stats = np.empty((cfg.B, 3))
         for b in range(cfg.B):
             s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor)
-            out, cache = ucb_rollout(self.policy, self.model, self.value, s0, **kw)
-            J[b] = check_loss(out.J, "policy objective J (eq. 5)", f"at iteration {b}")
-            sigma[b] = out.sigma.mean()
-            grads, _ = ucb_rollout_backward(self.policy, self.model, self.value, out, cache)
-            ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J
-            self.policy, self.policy_opt = adam_step(
-                self.policy, ascent, self.policy_opt, lr=cfg.policy_lr, **self.adam_kwargs
-            )
-            target = ucb_rollout(self.policy, self.model, self.value, s0, **kw)[0].ucb
-            loss, v_grads = value_loss(self.value, s0, target)
-            v_loss[b] = check_loss(loss, "value loss (eq. 6)", f"at iteration {b}")
-            self.value, self.value_opt = adam_step(
-                self.value, v_grads, self.value_opt, lr=cfg.value_lr, **self.adam_kwargs
+            (self.policy, self.value, self.policy_opt, self.value_opt), stats[b] = policy_value_step(
+                self.policy, self.value, self.model, self.policy_opt, self.value_opt, s0, cfg
             )
             if on_progress is not None and (b + 1) % 10 == 0:
                 on_progress("policy", b + 1, cfg.B)
-        return {"J": float(J.mean()), "sigma": float(sigma.mean()), "value_loss": float(v_loss.mean())}
+        J, sigma, v_loss = stats.mean(axis=0)
+        return {"J": float(J), "sigma": float(sigma), "value_loss": float(v_loss)}
 
     def train(
         self,
@@ -152,7 +161,7 @@ class DOVE:
             record = {"episode": self.episode + 1, **self.collect(env, on_progress)}
             if on_progress is not None:
                 on_progress("model", 0, 1)
-            record["model_loss"] = check_loss(self.train_model(), "model loss (eq. 1)", f"in episode {self.episode + 1}")
+            record["model_loss"] = self.train_model()
             record.update(self.improve(on_progress))
             record["seconds"] = time.perf_counter() - start
             self.episode += 1
