@@ -1,0 +1,295 @@
+"""A planar one-legged hopper in pymunk, a stand-in for MuJoCo's Hopper-v5 (paper section 7.2)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+from gymnasium import spaces
+
+from . import render
+from ._validation import check_action, check_nonnegative, check_options, check_range
+
+# Physics (SI units; pymunk's x is MuJoCo's x, pymunk's y is MuJoCo's z).
+GRAVITY = 9.81
+DT_PHYSICS = 0.002
+FRAME_SKIP = 4
+DT = DT_PHYSICS * FRAME_SKIP
+"""Control time step, 8 ms, as Hopper-v5 (4 x 2 ms)."""
+ITERATIONS = 20
+JOINT_DAMPING = 1.0
+ARMATURE = 1.0
+"""Imitates MuJoCo's joint armature 1 by adding 1 kg m^2 to the moment of each actuated link."""
+COLLISION_SLOP = 0.002
+GROUND_FRICTION = 1.0
+DENSITY = 1000.0
+VELOCITY_CLIP = 10.0
+EPISODE_STEPS = 1000
+
+
+def capsule_mass_inertia(half_length: float, radius: float, density: float = DENSITY) -> tuple[float, float]:
+    """Mass and moment about the centre, across the axis, of a capsule, as MuJoCo computes them.
+
+    A cylinder of length 2 * half_length plus two hemispheres: I = m_c (3 r^2 + h^2) / 12
+    + m_s (2 r^2 / 5 + h^2 / 4 + 3 h r / 8), with h = 2 * half_length and m_s the mass of both ends.
+    """
+    h, r = 2.0 * half_length, radius
+    m_cyl = density * math.pi * r * r * h
+    m_sph = density * 4.0 / 3.0 * math.pi * r**3
+    inertia = m_cyl * (3 * r * r + h * h) / 12 + m_sph * (2 * r * r / 5 + h * h / 4 + 3 * h * r / 8)
+    return m_cyl + m_sph, inertia
+
+
+# Links of Hopper-v5's XML in its initial pose: centre, half length, radius, axis ("v" along z, "h"
+# along x), friction. MuJoCo's geoms have friction 0.9 (the foot 2.0) and combine it by max with the
+# floor's 1; pymunk multiplies it with the ground's 1, so 1.0 (2.0) here gives the same contacts.
+# Masses: 3.6652, 4.0579, 2.7814, 5.3156 kg.
+LINKS: dict[str, tuple[tuple[float, float], float, float, str, float]] = {
+    "torso": ((0.0, 1.25), 0.2, 0.05, "v", 1.0),
+    "thigh": ((0.0, 0.825), 0.225, 0.05, "v", 1.0),
+    "leg": ((0.0, 0.35), 0.25, 0.04, "v", 1.0),
+    "foot": ((0.065, 0.1), 0.195, 0.06, "h", 2.0),
+}
+# Hinges (parent, child, anchor in the initial pose, range of child.angle - parent.angle in radians).
+# pymunk's counter-clockwise angles equal MuJoCo's joint angles about the axis (0, -1, 0).
+JOINTS: tuple[tuple[str, str, tuple[float, float], tuple[float, float]], ...] = (
+    ("torso", "thigh", (0.0, 1.05), (math.radians(-150.0), 0.0)),
+    ("thigh", "leg", (0.0, 0.6), (math.radians(-150.0), 0.0)),
+    ("leg", "foot", (0.0, 0.1), (math.radians(-45.0), math.radians(45.0))),
+)
+INIT_QPOS = np.array([0.0, 1.25, 0.0, 0.0, 0.0, 0.0])
+"""[x, z, torso angle, thigh, leg, foot] at rest, as Hopper-v5's init_qpos."""
+
+
+def _cross(w: float, r: pymunk.Vec2d) -> pymunk.Vec2d:
+    return pymunk.Vec2d(-w * r.y, w * r.x)
+
+
+class HopperEnv(gym.Env):
+    """A planar hopper (torso, thigh, leg, foot; three actuated hinges) simulated with pymunk.
+
+    ## Description
+    A stand-in for MuJoCo's `Hopper-v5` that needs no MuJoCo: the geometry, capsule masses (density
+    1000: torso 3.665, thigh 4.058, leg 2.781, foot 5.316 kg) and inertias, joint ranges (thigh and leg
+    [-150, 0] deg, foot +-45 deg), joint damping 1, armature 1 (as extra link inertia), frictions and
+    MuJoCo's sign conventions follow `hopper.xml`. Physics: 2 ms steps x 4 per control step (8 ms, as
+    Hopper-v5), 20 solver iterations, collision slop 2 mm, no self-collision, a 1 m thick static ground
+    box, and a new pymunk Space on every reset (so that a seed reproduces a rollout bit for bit).
+    The torques gear * a are re-applied before every 2 ms step, because pymunk zeroes them.
+
+    ## Action Space
+    `Box(-1, 1, (3,), float32)`: torques / gear on the thigh, leg and foot hinges, clipped to [-1, 1].
+    The default gear is 50 (Hopper-v5 uses 200, too stiff for pymunk's soft constraints).
+
+    ## Observation Space
+    `Box(low, high, (11,), float32)`, positions unbounded, velocities clipped to +-10 as Hopper-v5:
+
+    | Num | Observation                    | Min  | Max |
+    |-----|--------------------------------|------|-----|
+    | 0   | torso height z (m)             | -inf | inf |
+    | 1   | torso angle (rad)              | -inf | inf |
+    | 2-4 | thigh, leg, foot angles (rad)  | -inf | inf |
+    | 5-6 | torso velocity x, z (m/s)      | -10  | 10  |
+    | 7   | torso angular velocity (rad/s) | -10  | 10  |
+    | 8-10| joint angular velocities       | -10  | 10  |
+
+    ## Rewards
+    r = forward_reward_weight * (x_{t+1} - x_t) / 0.008 + healthy_reward * healthy_{t+1}
+    - ctrl_cost_weight * |clip(a)|^2, as Hopper-v5 (the bonus only while healthy). `info` has
+    `x_position`, `x_velocity`, `healthy`, the three reward terms and `max_penetration`, the deepest
+    any shape reached into the ground during the step (m).
+
+    ## Starting State
+    Hopper-v5's: [x, z, angle, thigh, leg, foot] = [0, 1.25, 0, 0, 0, 0] and zero velocities, each plus
+    U(-reset_noise_scale, reset_noise_scale) noise from `self.np_random`. No reset options.
+
+    ## Episode End
+    Healthy means z in healthy_z_range (0.7, inf), torso angle in healthy_angle_range (-0.2, 0.2) and
+    every angle and velocity in healthy_state_range (-100, 100). The episode terminates when unhealthy
+    only if `terminate_when_unhealthy` (default False); truncated after 1000 steps
+    (`max_episode_steps` of `dove_envs/Hopper-v0`).
+
+    ## Arguments
+    | Argument                   | Default     | Meaning                                     |
+    |----------------------------|-------------|---------------------------------------------|
+    | `gear`                     | 50.0        | torque (N m) per unit action, > 0            |
+    | `forward_reward_weight`    | 1.0         | weight of the forward velocity, >= 0         |
+    | `ctrl_cost_weight`         | 1e-3        | weight of the control cost, >= 0             |
+    | `healthy_reward`           | 1.0         | bonus per healthy step, >= 0                 |
+    | `terminate_when_unhealthy` | False       | terminate on the first unhealthy state       |
+    | `healthy_z_range`          | (0.7, inf)  | healthy torso heights (open interval)        |
+    | `healthy_angle_range`      | (-0.2, 0.2) | healthy torso angles (open interval)         |
+    | `healthy_state_range`      | (-100, 100) | healthy angles and velocities (open interval)|
+    | `reset_noise_scale`        | 5e-3        | half-width of the uniform reset noise, >= 0  |
+    | `render_mode`              | None        | None or "rgb_array" (240x320, NumPy only)    |
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 125}
+
+    def __init__(
+        self,
+        gear: float = 50.0,
+        forward_reward_weight: float = 1.0,
+        ctrl_cost_weight: float = 1e-3,
+        healthy_reward: float = 1.0,
+        terminate_when_unhealthy: bool = False,
+        healthy_z_range: tuple[float, float] = (0.7, float("inf")),
+        healthy_angle_range: tuple[float, float] = (-0.2, 0.2),
+        healthy_state_range: tuple[float, float] = (-100.0, 100.0),
+        reset_noise_scale: float = 5e-3,
+        render_mode: str | None = None,
+    ) -> None:
+        self.gear = check_nonnegative("gear", gear, "Hopper")
+        if self.gear == 0.0:
+            raise ValueError("Hopper: gear must be > 0, got 0")
+        self.forward_reward_weight = check_nonnegative("forward_reward_weight", forward_reward_weight, "Hopper")
+        self.ctrl_cost_weight = check_nonnegative("ctrl_cost_weight", ctrl_cost_weight, "Hopper")
+        self.healthy_reward = check_nonnegative("healthy_reward", healthy_reward, "Hopper")
+        self.terminate_when_unhealthy = bool(terminate_when_unhealthy)
+        self.healthy_z_range = check_range("healthy_z_range", healthy_z_range, "Hopper")
+        self.healthy_angle_range = check_range("healthy_angle_range", healthy_angle_range, "Hopper")
+        self.healthy_state_range = check_range("healthy_state_range", healthy_state_range, "Hopper")
+        self.reset_noise_scale = check_nonnegative("reset_noise_scale", reset_noise_scale, "Hopper")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"Hopper: render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        high = np.array([np.inf] * 5 + [VELOCITY_CLIP] * 6, dtype=np.float32)
+        self.observation_space = spaces.Box(-high, high, dtype=np.float32)
+        self._build(INIT_QPOS, np.zeros(6))
+
+    # --- physics -----------------------------------------------------------------------------------
+
+    def _build(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Create a new Space with the hopper in generalised coordinates (qpos, qvel) as Hopper-v5's."""
+        space = pymunk.Space()
+        space.gravity = (0.0, -GRAVITY)
+        space.iterations = ITERATIONS
+        space.collision_slop = COLLISION_SLOP
+        ground = pymunk.Poly(space.static_body, [(-1e3, -1.0), (1e4, -1.0), (1e4, 0.0), (-1e3, 0.0)])
+        ground.friction = GROUND_FRICTION
+        space.add(ground)
+
+        angles = {"torso": -float(qpos[2])}  # pymunk angles are counter-clockwise, MuJoCo's rooty is not
+        omegas = {"torso": -float(qvel[2])}
+        for (parent, child, _, _), q, qd in zip(JOINTS, qpos[3:], qvel[3:]):
+            angles[child] = angles[parent] + float(q)
+            omegas[child] = omegas[parent] + float(qd)
+        centers = {"torso": pymunk.Vec2d(float(qpos[0]), float(qpos[1]))}
+        velocities = {"torso": pymunk.Vec2d(float(qvel[0]), float(qvel[1]))}
+        anchors = {}
+        for parent, child, anchor0, _ in JOINTS:
+            c_p0, c_i0 = pymunk.Vec2d(*LINKS[parent][0]), pymunk.Vec2d(*LINKS[child][0])
+            anchor = centers[parent] + (pymunk.Vec2d(*anchor0) - c_p0).rotated(angles[parent])
+            v_anchor = velocities[parent] + _cross(omegas[parent], anchor - centers[parent])
+            centers[child] = anchor + (c_i0 - pymunk.Vec2d(*anchor0)).rotated(angles[child])
+            velocities[child] = v_anchor + _cross(omegas[child], centers[child] - anchor)
+            anchors[child] = anchor
+
+        no_self_collision = pymunk.ShapeFilter(group=1)
+        self._bodies: dict[str, pymunk.Body] = {}
+        self._shapes: list[pymunk.Segment] = []
+        for name, (_, half, radius, axis, friction) in LINKS.items():
+            mass, moment = capsule_mass_inertia(half, radius)
+            body = pymunk.Body(mass, moment + (ARMATURE if name != "torso" else 0.0))
+            body.position, body.angle = centers[name], angles[name]
+            body.velocity, body.angular_velocity = velocities[name], omegas[name]
+            end = (0.0, half) if axis == "v" else (half, 0.0)
+            shape = pymunk.Segment(body, (-end[0], -end[1]), end, radius)
+            shape.friction, shape.filter = friction, no_self_collision
+            space.add(body, shape)
+            self._bodies[name] = body
+            self._shapes.append(shape)
+        self._joints: list[tuple[pymunk.Body, pymunk.Body]] = []
+        for parent, child, _, (low, high) in JOINTS:
+            a, b = self._bodies[parent], self._bodies[child]
+            pivot = pymunk.PivotJoint(a, b, anchors[child])
+            limit = pymunk.RotaryLimitJoint(a, b, low, high)  # limits b.angle - a.angle
+            damper = pymunk.DampedRotarySpring(a, b, 0.0, 0.0, JOINT_DAMPING)
+            for constraint in (pivot, limit, damper):
+                constraint.collide_bodies = False
+            space.add(pivot, limit, damper)
+            self._joints.append((a, b))
+        self._space = space
+
+    def _qpos_qvel(self) -> tuple[np.ndarray, np.ndarray]:
+        """Generalised coordinates as Hopper-v5's qpos, qvel: [x, z, angle, thigh, leg, foot] and rates."""
+        torso = self._bodies["torso"]
+        qpos = [torso.position.x, torso.position.y, -torso.angle]
+        qvel = [torso.velocity.x, torso.velocity.y, -torso.angular_velocity]
+        for a, b in self._joints:
+            qpos.append(b.angle - a.angle)
+            qvel.append(b.angular_velocity - a.angular_velocity)
+        return np.array(qpos), np.array(qvel)
+
+    def _obs(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        return np.concatenate([qpos[1:], np.clip(qvel, -VELOCITY_CLIP, VELOCITY_CLIP)]).astype(np.float32)
+
+    def _healthy(self, qpos: np.ndarray, qvel: np.ndarray) -> bool:
+        state = np.concatenate([qpos[2:], qvel])
+        (zlo, zhi), (alo, ahi), (slo, shi) = (
+            self.healthy_z_range, self.healthy_angle_range, self.healthy_state_range
+        )
+        return bool(zlo < qpos[1] < zhi and alo < qpos[2] < ahi and np.all((slo < state) & (state < shi)))
+
+    # --- gymnasium API -----------------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        check_options(options, [], "Hopper")
+        s = self.reset_noise_scale
+        qpos = INIT_QPOS + self.np_random.uniform(low=-s, high=s, size=6)
+        qvel = self.np_random.uniform(low=-s, high=s, size=6)
+        self._build(qpos, qvel)  # a fresh Space: restoring bodies into an old one is not deterministic
+        return self._obs(*self._qpos_qvel()), {"x_position": float(qpos[0])}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = np.clip(check_action(action, (3,), "Hopper").astype(np.float64), -1.0, 1.0)
+        # Net torque on torso, thigh, leg, foot (LINKS order, a chain): hinge i gives +tau_i to its child
+        # and -tau_i to its parent.
+        tau = [self.gear * float(u) for u in a]
+        net = list(zip(self._bodies.values(), (-tau[0], tau[0] - tau[1], tau[1] - tau[2], tau[2])))
+        x_before = self._bodies["torso"].position.x
+        lowest = math.inf
+        for _ in range(FRAME_SKIP):
+            for body, torque in net:
+                body.torque = torque  # pymunk zeroes torques after every step
+            self._space.step(DT_PHYSICS)
+            lowest = min(lowest, *[shape.cache_bb().bottom for shape in self._shapes])
+        qpos, qvel = self._qpos_qvel()
+        healthy = self._healthy(qpos, qvel)
+        x_velocity = (qpos[0] - x_before) / DT
+        reward_forward = self.forward_reward_weight * x_velocity
+        reward_survive = self.healthy_reward * healthy
+        ctrl_cost = self.ctrl_cost_weight * float(np.sum(np.square(a)))
+        info = {
+            "x_position": float(qpos[0]),
+            "x_velocity": float(x_velocity),
+            "healthy": healthy,
+            "reward_forward": float(reward_forward),
+            "reward_ctrl": -ctrl_cost,
+            "reward_survive": float(reward_survive),
+            "max_penetration": max(0.0, -lowest),
+        }
+        terminated = self.terminate_when_unhealthy and not healthy
+        reward = float(reward_forward + reward_survive - ctrl_cost)
+        return self._obs(qpos, qvel), reward, terminated, False, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        x = self._bodies["torso"].position.x
+        canvas = render.Canvas(320, 240, center=(x, 1.0), scale=100.0, background=render.WHITE)
+        canvas.fill_below(0.0, render.GREY)
+        for tick in np.arange(math.floor(x - 2.0), x + 2.0, 0.5):  # ground markers show the motion
+            canvas.capsule((tick, -0.03), (tick + 0.2, -0.03), 0.02, render.BLACK)
+        for shape in self._shapes:
+            body = shape.body
+            p0, p1 = body.local_to_world(shape.a), body.local_to_world(shape.b)
+            canvas.capsule(p0, p1, shape.radius, render.BROWN)
+        return canvas.image
