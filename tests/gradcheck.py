@@ -20,6 +20,14 @@ while any wrong term, sign or transpose shows as an error of order 1."""
 H = 1e-6
 """Default step of the central differences."""
 
+H4 = 1e-4
+"""Step of the five-point stencil (order=4): truncation O(H4^4) ~ 1e-16, rounding ~ 1e-16 |f| / H4."""
+
+FD_RESOLUTION = 1e-5
+"""Smallest gradient, relative to the function's magnitude |f|, that the five-point stencil with H4
+resolves to RTOL: its rounding error was measured at ~1e-12 |f| (1e-16 per operation, amplified
+through a T-step rollout), 10x below RTOL * FD_RESOLUTION * |f|. See `assert_grad_close`."""
+
 
 def rel_error(analytic: np.ndarray, numeric: np.ndarray) -> float:
     """max |a - n| / max(max |a|, max |n|): the worst entry's error relative to the gradient's scale.
@@ -34,18 +42,34 @@ def rel_error(analytic: np.ndarray, numeric: np.ndarray) -> float:
     return float(np.abs(analytic - numeric).max(initial=0.0) / scale)
 
 
-def numerical_vjp(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, dy: np.ndarray, h: float = H) -> np.ndarray:
-    """d/dx of sum(f(x) * dy) by central differences, entry by entry. x is not modified."""
+def numerical_vjp(
+    f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, dy: np.ndarray, h: float = H, order: int = 2
+) -> np.ndarray:
+    """d/dx of sum(f(x) * dy) by central differences, entry by entry. x is not modified.
+
+    order=2 (default): (f(x+h) - f(x-h)) / 2h, error O(h^2). order=4: the five-point central stencil
+    (8 (f(x+h) - f(x-h)) - (f(x+2h) - f(x-2h))) / 12h, error O(h^4), which allows a larger h (1e-4) and
+    so divides the rounding error by 100: used where the function value is much larger than some
+    gradient entries (a T-step rollout returns |ucb| ~ 10 while a saturated layer's gradient is 1e-5).
+    """
+    if order not in (2, 4):
+        raise ValueError(f"order: expected 2 or 4, got {order}")
     x = np.array(x, dtype=np.float64)
     grad = np.empty_like(x)
+
+    def at(i: tuple[int, ...], value: float) -> float:
+        x[i] = value
+        return float(np.sum(np.asarray(f(x)) * dy))
+
     for i in np.ndindex(x.shape):
         orig = x[i]
-        x[i] = orig + h
-        plus = np.sum(np.asarray(f(x)) * dy)
-        x[i] = orig - h
-        minus = np.sum(np.asarray(f(x)) * dy)
+        plus, minus = at(i, orig + h), at(i, orig - h)
+        if order == 2:
+            grad[i] = (plus - minus) / (2.0 * h)
+        else:
+            plus2, minus2 = at(i, orig + 2.0 * h), at(i, orig - 2.0 * h)
+            grad[i] = (8.0 * (plus - minus) - (plus2 - minus2)) / (12.0 * h)
         x[i] = orig
-        grad[i] = (plus - minus) / (2.0 * h)
     return grad
 
 
@@ -55,13 +79,14 @@ def numerical_param_vjp(
     key: str,
     dy: np.ndarray,
     h: float = H,
+    order: int = 2,
 ) -> np.ndarray:
-    """Central differences of sum(f(params) * dy) with respect to params[key]."""
+    """Central differences of sum(f(params) * dy) with respect to params[key] (order: see numerical_vjp)."""
 
     def with_key(value: np.ndarray) -> np.ndarray:
         return f({**params, key: value})
 
-    return numerical_vjp(with_key, params[key], dy, h)
+    return numerical_vjp(with_key, params[key], dy, h, order)
 
 
 def directional_check(
@@ -70,13 +95,42 @@ def directional_check(
     grads: dict[str, np.ndarray],
     rng: np.random.Generator,
     h: float = H,
+    order: int = 2,
 ) -> float:
     """Relative error of <grad, v> against (f(p + h v) - f(p - h v)) / 2h for a random direction v.
 
-    A cheap whole-gradient check for large parameter sets (every key at once)."""
+    A cheap whole-gradient check for large parameter sets (every key at once). order=4 uses the
+    five-point stencil (see numerical_vjp)."""
     v = {k: rng.standard_normal(g.shape) for k, g in grads.items()}
     plus = f({**params, **{k: params[k] + h * v[k] for k in v}})
     minus = f({**params, **{k: params[k] - h * v[k] for k in v}})
     numeric = (plus - minus) / (2.0 * h)
+    if order == 4:
+        plus2 = f({**params, **{k: params[k] + 2.0 * h * v[k] for k in v}})
+        minus2 = f({**params, **{k: params[k] - 2.0 * h * v[k] for k in v}})
+        numeric = (8.0 * (plus - minus) - (plus2 - minus2)) / (12.0 * h)
+    elif order != 2:
+        raise ValueError(f"order: expected 2 or 4, got {order}")
     analytic = sum(float(np.sum(grads[k] * v[k])) for k in v)
     return abs(analytic - numeric) / max(abs(analytic), abs(numeric), 1e-300)
+
+
+def assert_grad_close(
+    analytic: np.ndarray, numeric: np.ndarray, what: str, rtol: float = RTOL, scale_floor: float = 0.0
+) -> None:
+    """Fail, with the error in the message, unless max |a - n| <= rtol * max(max |a|, max |n|, scale_floor).
+
+    Without `scale_floor` this is `rel_error(a, n) <= rtol`. `scale_floor` is the smallest gradient
+    scale that central differences can resolve to rtol: the stencil's rounding error is about
+    1e-16 |f| / h, so a gradient far below |f| (a dead relu unit's, one through gamma^T with a small
+    gamma) is compared against that floor instead of against its own, noise-sized, scale.
+    """
+    analytic, numeric = np.asarray(analytic, np.float64), np.asarray(numeric, np.float64)
+    if not np.all(np.isfinite(analytic)):
+        raise AssertionError(f"{what}: analytic gradient is not finite: {analytic}")
+    if analytic.shape != numeric.shape:
+        raise AssertionError(f"{what}: shape mismatch: analytic {analytic.shape}, numeric {numeric.shape}")
+    scale = max(np.abs(analytic).max(initial=0.0), np.abs(numeric).max(initial=0.0), scale_floor, 1e-300)
+    err = float(np.abs(analytic - numeric).max(initial=0.0) / scale)
+    if not err <= rtol:
+        raise AssertionError(f"{what}: relative error {err:.3e} > {rtol:.0e}\nanalytic {analytic}\nnumeric  {numeric}")

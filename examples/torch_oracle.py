@@ -1,0 +1,178 @@
+"""An independent PyTorch implementation of DOVE's oracle contract, checked against `dove_ref.oracle`.
+
+Written from the "Use as an oracle" section of the README (docs/oracle.md) only: float64 tensors,
+autograd for every gradient, `torch.optim.Adam` for the optimiser step. It uses none of dove_ref's
+mathematics; `dove_ref.oracle` only makes the cases (`random_case`), the reference outputs
+(`evaluate`) and measures the errors (`discrepancies`, `compare`).
+
+    python examples/torch_oracle.py          # prints the largest relative error per key and case
+
+Exits 1 if any key of any case is off by more than 1e-10 relative (or missing, or of a wrong shape or
+dtype). Needs `pip install torch`; torch is not a dependency of dove-ref.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+import torch
+
+from dove_ref import oracle
+
+RTOL = 1e-10
+"""Largest accepted relative error (max |torch - numpy| / max |numpy| per key)."""
+
+CASES: list[dict] = [
+    {"seed": 0, "n": 3, "m": 1, "M": 5, "B": 8, "T": 10, "hidden": (32, 32), "activation": "swish", "batch": 16},
+    {"seed": 1, "n": 2, "m": 2, "M": 1, "B": 3, "T": 1, "hidden": (4,), "activation": "tanh", "batch": 2},
+    {"seed": 2, "n": 11, "m": 3, "M": 4, "B": 6, "T": 5, "hidden": (16,), "activation": "softplus",
+     "policy_activation": "tanh", "batch": 7},
+    {"seed": 3, "n": 4, "m": 2, "M": 2, "B": 5, "T": 3, "hidden": (8, 8, 8), "activation": "relu",
+     "model_activation": "swish", "value_hidden": (6,), "batch": 4},
+]
+"""Random cases of different sizes, depths and activations (M = 1 and M > 1, T = 1 and T > 1)."""
+
+ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
+    "tanh": torch.tanh,
+    "swish": lambda z: z * torch.sigmoid(z),
+    "softplus": lambda z: torch.logaddexp(torch.zeros_like(z), z),  # not F.softplus: it has a threshold
+    "relu": torch.relu,
+    "identity": lambda z: z,
+}
+
+
+class Net:
+    """One network of a case: weights W_i (d_i, d_{i+1}) or (M, d_i, d_{i+1}), applied as h @ W + b."""
+
+    def __init__(self, case: Mapping[str, np.ndarray], name: str):
+        def tensor(key: str) -> torch.Tensor:
+            return torch.tensor(case[f"{name}/{key}"], dtype=torch.float64)
+
+        layers = sum(1 for key in case if key.startswith(f"{name}/W"))
+        self.keys = [f"{p}{i}" for i in range(layers) for p in "Wb"]
+        self.params = {key: tensor(key).requires_grad_() for key in self.keys}
+        self.in_mean, self.in_std = tensor("in_mean"), tensor("in_std")
+        self.out_mean, self.out_std = tensor("out_mean"), tensor("out_std")
+        self.f = ACTIVATIONS[str(case[f"{name}/hidden_activation"])]
+        self.g_out = ACTIVATIONS[str(case[f"{name}/output_activation"])]
+        self.layers = layers
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        h = (x - self.in_mean) / self.in_std
+        for i in range(self.layers):
+            z = h @ self.params[f"W{i}"] + self.params[f"b{i}"]
+            h = self.f(z) if i < self.layers - 1 else self.g_out(z)
+        return self.out_mean + self.out_std * h
+
+
+def torch_evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Every output key of the contract, computed with torch autograd in float64."""
+    policy, model, value = Net(case, "policy"), Net(case, "model"), Net(case, "value")
+    s0 = torch.tensor(case["s0"], dtype=torch.float64, requires_grad=True)
+    T, gamma = int(case["T"]), float(case["gamma"])
+    beta, eps_sigma = float(case["beta"]), float(case["eps_sigma"])
+    M, n = case["model/W0"].shape[0], s0.shape[1]
+    out: dict[str, torch.Tensor] = {}
+
+    # rollout, eqs. (2)-(5): every member starts at s0
+    s = s0.expand(M, *s0.shape)
+    eta = torch.zeros(s.shape[:2], dtype=torch.float64)
+    for t in range(T):
+        a = policy(s)
+        y = model(torch.cat([s, a], dim=-1))
+        s, r = s + y[..., :n], y[..., n]
+        eta = eta + gamma**t * r
+    eta = eta + gamma**T * value(s)[..., 0]
+    mu = eta.mean(dim=0)
+    sigma = torch.sqrt(((eta - mu) ** 2).mean(dim=0) + eps_sigma)
+    ucb = mu + beta * sigma
+    J = ucb.mean()
+    out.update(eta=eta, mu=mu, sigma=sigma, ucb=ucb, J=J)
+    grads = torch.autograd.grad(J, [*policy.params.values(), s0])
+    out.update({f"dJ/policy/{key}": g for key, g in zip(policy.keys, grads)})
+    out["dJ/s0"] = grads[-1]
+
+    # value loss, eq. (6): the target ucb held fixed
+    L_value = ((value(s0)[:, 0] - ucb.detach()) ** 2).mean()
+    out["L_value"] = L_value
+    grads = torch.autograd.grad(L_value, list(value.params.values()))
+    out.update({f"dL_value/value/{key}": g for key, g in zip(value.keys, grads)})
+
+    # model loss, eq. (1): per-member batches, residual normalised by out_std
+    bs, ba, bs_next, br = (torch.tensor(case[f"batch/{k}"], dtype=torch.float64) for k in ("s", "a", "s_next", "r"))
+    tau = torch.cat([bs_next - bs, br[..., None]], dim=-1)
+    e = (model(torch.cat([bs, ba], dim=-1)) - tau) / model.out_std
+    L_model = (e**2).sum() / (e.shape[0] * e.shape[1])
+    out["L_model"] = L_model
+    grads = torch.autograd.grad(L_model, list(model.params.values()))
+    out.update({f"dL_model/model/{key}": g for key, g in zip(model.keys, grads)})
+
+    # one Adam step, with torch's own optimiser in the state the case describes
+    keys = [k[len("adam/param/"):] for k in case if k.startswith("adam/param/")]
+    params = {k: torch.tensor(case[f"adam/param/{k}"], dtype=torch.float64, requires_grad=True) for k in keys}
+    opt = torch.optim.Adam(
+        list(params.values()), lr=float(case["adam/lr"]), betas=(float(case["adam/beta1"]),
+        float(case["adam/beta2"])), eps=float(case["adam/eps"]), foreach=False,
+    )
+    for k, p in params.items():
+        p.grad = torch.tensor(case[f"adam/grad/{k}"], dtype=torch.float64)
+        opt.state[p] = {
+            "step": torch.tensor(float(case["adam/step"])),
+            "exp_avg": torch.tensor(case[f"adam/m/{k}"], dtype=torch.float64),
+            "exp_avg_sq": torch.tensor(case[f"adam/v/{k}"], dtype=torch.float64),
+        }
+    opt.step()
+    for k, p in params.items():
+        out[f"adam/new_param/{k}"] = p
+        out[f"adam/new_m/{k}"] = opt.state[p]["exp_avg"]
+        out[f"adam/new_v/{k}"] = opt.state[p]["exp_avg_sq"]
+    return {key: value.detach().numpy() for key, value in out.items()}
+
+
+def _key_order(key: str) -> tuple[int, int, str]:
+    """Sort keys as the contract lists them: by output pattern, then layer (W0, b0, W1, ...)."""
+    for i, pattern in enumerate(oracle.OUTPUT_KEYS):
+        prefix = pattern.removesuffix("{key}")
+        if key == pattern:
+            return i, 0, ""
+        if pattern.endswith("{key}") and key.startswith(prefix):
+            name = key[len(prefix):]
+            return i, int(name[1:]), name[0]
+    return len(oracle.OUTPUT_KEYS), 0, key
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    del argv  # no options
+    names = [f"case {c['seed']}" for c in CASES]
+    table: dict[str, dict[str, float]] = {}
+    failures = []
+    for name, kwargs in zip(names, CASES):
+        case = oracle.random_case(**kwargs)
+        expected, actual = oracle.evaluate(case), torch_evaluate(case)
+        for key, row in oracle.discrepancies(expected, actual).items():
+            table.setdefault(key, {})[name] = row.max_rel
+        try:
+            oracle.compare(expected, actual, rtol=RTOL)
+        except AssertionError as err:
+            failures.append(f"{name} {kwargs}:\n{err}")
+    for name, kwargs in zip(names, CASES):
+        sizes = ", ".join(f"{k}={v}" for k, v in kwargs.items() if k != "seed")
+        print(f"{name}: {sizes}")
+    print(f"\nlargest relative error per key (max |torch - numpy| / max |numpy|), torch {torch.__version__}\n")
+    width = max(len(key) for key in table)
+    print(f"{'key':<{width}}  " + "  ".join(f"{n:>9}" for n in names) + f"  {'max':>9}")
+    for key, errors in sorted(table.items(), key=lambda item: _key_order(item[0])):
+        cells = [f"{errors[n]:9.1e}" if n in errors else f"{'-':>9}" for n in names]
+        print(f"{key:<{width}}  " + "  ".join(cells) + f"  {max(errors.values()):9.1e}")
+    worst = max(max(errors.values()) for errors in table.values())
+    if failures:
+        print(f"\nFAIL (tolerance {RTOL:g}):\n\n" + "\n\n".join(failures))
+        return 1
+    print(f"\nOK: every key of {len(CASES)} cases within {RTOL:g} (worst {worst:.1e})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

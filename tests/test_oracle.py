@@ -1,0 +1,389 @@
+"""The oracle contract: cases, evaluate's keys and gradients, compare's messages, files, CLI, golden cases."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from dove_ref import oracle
+from dove_ref.mlp import forward, trainable_keys
+from dove_ref.rollout import ucb_rollout
+from tests.gradcheck import assert_grad_close, numerical_param_vjp
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = ROOT / "tests" / "golden"
+DOC = ROOT / "docs" / "oracle.md"
+
+GOLDEN_RTOL = 1e-13
+"""Accepted relative error against a golden file when the bits differ (another BLAS or summation order)."""
+
+
+def small_case(seed: int = 0, **kwargs) -> oracle.Case:
+    sizes = {"n": 3, "m": 2, "M": 3, "B": 4, "T": 2, "hidden": (5,), "activation": "tanh", "batch": 3}
+    return oracle.random_case(seed, **{**sizes, **kwargs})
+
+
+# --- random_case ----------------------------------------------------------------------------------------
+def test_random_case_is_reproducible_and_seed_dependent():
+    a, b, c = small_case(7), small_case(7), small_case(8)
+    assert list(a) == list(b)
+    assert all(np.array_equal(a[k], b[k]) and a[k].dtype == b[k].dtype for k in a)
+    assert not np.array_equal(a["policy/W0"], c["policy/W0"])
+
+
+def test_random_case_has_nontrivial_normalisers_and_biases():
+    case = small_case(3)
+    for net in oracle.NETS:
+        assert np.all(np.abs(case[f"{net}/in_mean"]) > 0) and np.all(case[f"{net}/in_std"] != 1.0)
+        assert np.all(case[f"{net}/out_mean"] != 0) and np.all(case[f"{net}/out_std"] != 1.0)
+        assert all(np.all(case[f"{net}/{k}"] != 0) for k in trainable_keys(oracle.net_params(case, net)))
+    assert str(case["policy/output_activation"]) == "tanh"
+    assert str(case["model/output_activation"]) == str(case["value/output_activation"]) == "identity"
+    assert int(case["adam/step"]) >= 1
+    assert case["T"].dtype == np.int64 and case["adam/step"].dtype == np.int64
+    assert case["policy/hidden_activation"].shape == () and case["policy/hidden_activation"].dtype.kind == "U"
+
+
+def test_random_case_key_layout():
+    case = small_case(0, n=3, m=2, M=4, B=5, T=2, hidden=(6, 7), batch=3)
+    assert case["policy/W0"].shape == (3, 6) and case["policy/b0"].shape == (6,)
+    assert case["policy/W2"].shape == (7, 2)
+    assert case["model/W0"].shape == (4, 5, 6) and case["model/b0"].shape == (4, 1, 6)
+    assert case["model/W2"].shape == (4, 7, 4) and case["model/out_std"].shape == (4,)
+    assert case["value/W2"].shape == (7, 1) and case["value/in_mean"].shape == (3,)
+    assert case["s0"].shape == (5, 3)
+    assert case["batch/s"].shape == (4, 3, 3) and case["batch/a"].shape == (4, 3, 2)
+    assert case["batch/s_next"].shape == (4, 3, 3) and case["batch/r"].shape == (4, 3)
+    assert oracle.adam_keys(case) == trainable_keys(oracle.net_params(case, "policy"))
+    assert all(case[f"adam/param/{k}"].shape == case[f"policy/{k}"].shape for k in oracle.adam_keys(case))
+
+
+def test_random_case_overrides_per_network():
+    case = small_case(1, activation="softplus", model_activation="swish", value_hidden=(2,), gamma=0.5)
+    assert str(case["policy/hidden_activation"]) == "softplus"
+    assert str(case["model/hidden_activation"]) == "swish"
+    assert case["value/W0"].shape == (3, 2) and "value/W2" not in case
+    assert float(case["gamma"]) == 0.5
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda c: c.pop("gamma"), "missing key 'gamma'"),
+        (lambda c: c.update({"s0": c["s0"].astype(np.float32)}), "s0: expected float64"),
+        (lambda c: c.update({"model/b0": c["model/b0"][:, 0]}), "model/b0: expected shape (3, 1, 5)"),
+        (lambda c: c.update({"policy/W0": c["policy/W0"].T.copy()}), "policy/W0"),
+        (lambda c: c.update({"batch/r": c["batch/r"][:, :-1]}), "batch/r: expected shape (M, b)"),
+        (lambda c: c.update({"T": np.array(0)}), "T: expected an integer >= 1"),
+        (lambda c: c.update({"value/hidden_activation": np.array("gelu")}), "value/hidden_activation"),
+        (lambda c: c.pop("adam/v/W0"), "missing key 'adam/v/W0'"),
+    ],
+)
+def test_check_case_names_the_problem(mutate, message):
+    case = small_case(0)
+    mutate(case)
+    with pytest.raises(ValueError, match="invalid oracle case") as info:
+        oracle.evaluate(case)
+    assert message in str(info.value)
+
+
+# --- evaluate -------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("sizes", [{"M": 1, "T": 1, "B": 1}, {"M": 4, "T": 3, "B": 2, "hidden": (3, 4)}])
+def test_evaluate_keys_shapes_dtypes(sizes):
+    case = small_case(2, **sizes)
+    out = oracle.evaluate(case)
+    assert list(out) == oracle.output_keys(case)
+    M, B, n = sizes["M"], sizes["B"], 3
+    assert out["eta"].shape == (M, B)  # ensemble axis first
+    assert out["mu"].shape == out["sigma"].shape == out["ucb"].shape == (B,)
+    assert out["J"].shape == out["L_value"].shape == out["L_model"].shape == ()
+    assert out["dJ/s0"].shape == (B, n)
+    for net, prefix in (("policy", "dJ/policy/"), ("value", "dL_value/value/"), ("model", "dL_model/model/")):
+        for key in trainable_keys(oracle.net_params(case, net)):
+            assert out[prefix + key].shape == case[f"{net}/{key}"].shape
+    for key in oracle.adam_keys(case):
+        for part in ("new_param", "new_m", "new_v"):
+            assert out[f"adam/{part}/{key}"].shape == case[f"adam/param/{key}"].shape
+    assert all(v.dtype == np.float64 and np.all(np.isfinite(v)) for v in out.values())
+
+
+def test_evaluate_follows_the_documented_formulas():
+    """Eqs. (4)-(6) and Adam, written out here from docs/oracle.md, on evaluate's own eta."""
+    case = small_case(5, M=4, B=3)
+    out = oracle.evaluate(case)
+    eta, beta, eps_sigma = out["eta"], float(case["beta"]), float(case["eps_sigma"])
+    np.testing.assert_allclose(out["mu"], eta.mean(axis=0), rtol=1e-15)
+    np.testing.assert_allclose(out["sigma"], np.sqrt(((eta - eta.mean(0)) ** 2).mean(0) + eps_sigma), rtol=1e-14)
+    np.testing.assert_allclose(out["ucb"], out["mu"] + beta * out["sigma"], rtol=1e-15)
+    np.testing.assert_allclose(out["J"], out["ucb"].mean(), rtol=1e-15)
+    V = forward(oracle.net_params(case, "value"), case["s0"])[0][:, 0]
+    np.testing.assert_allclose(out["L_value"], np.mean((V - out["ucb"]) ** 2), rtol=1e-14)
+    t = int(case["adam/step"]) + 1
+    lr, b1, b2, eps = (float(case[f"adam/{k}"]) for k in ("lr", "beta1", "beta2", "eps"))
+    for key in oracle.adam_keys(case):
+        g, m, v = (case[f"adam/{p}/{key}"] for p in ("grad", "m", "v"))
+        m1, v1 = b1 * m + (1 - b1) * g, b2 * v + (1 - b2) * g * g
+        p1 = case[f"adam/param/{key}"] - lr * (m1 / (1 - b1**t)) / (np.sqrt(v1 / (1 - b2**t)) + eps)
+        np.testing.assert_allclose(out[f"adam/new_m/{key}"], m1, rtol=1e-14)
+        np.testing.assert_allclose(out[f"adam/new_v/{key}"], v1, rtol=1e-14)
+        np.testing.assert_allclose(out[f"adam/new_param/{key}"], p1, rtol=1e-14)
+
+
+def test_evaluate_single_member_has_sigma_sqrt_eps():
+    case = small_case(4, M=1)
+    out = oracle.evaluate(case)
+    np.testing.assert_array_equal(out["sigma"], np.full(4, np.sqrt(float(case["eps_sigma"]))))
+
+
+def test_evaluate_does_not_modify_the_case():
+    case = small_case(6)
+    before = {k: v.copy() for k, v in case.items()}
+    oracle.evaluate(case)
+    assert all(np.array_equal(case[k], before[k]) for k in before)
+
+
+# --- finite differences for every gradient key ------------------------------------------------------------
+@st.composite
+def cases(draw):
+    acts = st.sampled_from(["tanh", "swish", "softplus"])
+    return oracle.random_case(
+        draw(st.integers(0, 2**31 - 1)),
+        n=draw(st.integers(1, 3)), m=draw(st.integers(1, 2)), M=draw(st.integers(1, 3)),
+        B=draw(st.integers(1, 3)), T=draw(st.integers(1, 3)), batch=draw(st.integers(1, 3)),
+        hidden=tuple(draw(st.lists(st.integers(1, 4), min_size=1, max_size=2))),
+        activation=draw(acts), model_activation=draw(acts), value_activation=draw(acts),
+    )
+
+
+def J_of(case: oracle.Case) -> float:
+    """J = mean(ucb) of the case's rollout (forward only)."""
+    kw = {"T": int(case["T"]), "gamma": float(case["gamma"]), "beta": float(case["beta"]),
+          "eps_sigma": float(case["eps_sigma"])}
+    nets = [oracle.net_params(case, net) for net in oracle.NETS]
+    return ucb_rollout(*nets, case["s0"], **kw)[0].J
+
+
+def L_model_of(case: oracle.Case) -> float:
+    """Eq. (1) as docs/oracle.md writes it (forward only)."""
+    model = oracle.net_params(case, "model")
+    s, a, s_next, r = (case[f"batch/{k}"] for k in ("s", "a", "s_next", "r"))
+    tau = np.concatenate([s_next - s, r[..., None]], axis=-1)
+    e = (forward(model, np.concatenate([s, a], axis=-1))[0] - tau) / model["out_std"]
+    return float(np.sum(e * e) / (s.shape[0] * s.shape[1]))
+
+
+FD = {"h": 1e-4, "order": 4}
+FD_RESOLUTION = 1e-5
+"""Gradients are compared at a scale of at least FD_RESOLUTION * |f| (`assert_grad_close`'s scale_floor):
+the five-point stencil's rounding error is ~1e-12 |f|, so a key whose gradient is far below |f| (a policy
+with little influence in a tiny random case: 1e-5 next to |J| ~ 4) is not held to RTOL relative to its
+own, noise-sized, scale. Any gradient above 1e-5 |f| is held to RTOL relative to its own scale."""
+
+
+def assert_gradient(f, case: oracle.Case, case_key: str, analytic: np.ndarray) -> None:
+    numeric = numerical_param_vjp(f, case, case_key, np.array(1.0), **FD)
+    floor = FD_RESOLUTION * max(1.0, abs(f(case)))
+    assert_grad_close(analytic, numeric, f"{case_key} (evaluate vs finite differences)", scale_floor=floor)
+
+
+@given(case=cases())
+def test_dJ_matches_finite_differences(case):
+    out = oracle.evaluate(case)
+    for key in trainable_keys(oracle.net_params(case, "policy")):
+        assert_gradient(J_of, case, f"policy/{key}", out[f"dJ/policy/{key}"])
+    assert_gradient(J_of, case, "s0", out["dJ/s0"])
+
+
+@given(case=cases())
+def test_dL_value_matches_finite_differences_with_the_target_fixed(case):
+    out = oracle.evaluate(case)
+    target = out["ucb"]  # held fixed: perturbing value weights must not move it
+
+    def L_value(c: oracle.Case) -> float:
+        V = forward(oracle.net_params(c, "value"), c["s0"])[0][:, 0]
+        return float(np.mean((V - target) ** 2))
+
+    assert L_value(case) == pytest.approx(float(out["L_value"]), rel=1e-14)
+    for key in trainable_keys(oracle.net_params(case, "value")):
+        assert_gradient(L_value, case, f"value/{key}", out[f"dL_value/value/{key}"])
+
+
+@given(case=cases())
+def test_dL_model_matches_finite_differences(case):
+    out = oracle.evaluate(case)
+    assert L_model_of(case) == pytest.approx(float(out["L_model"]), rel=1e-14)
+    for key in trainable_keys(oracle.net_params(case, "model")):
+        assert_gradient(L_model_of, case, f"model/{key}", out[f"dL_model/model/{key}"])
+
+
+# --- compare ----------------------------------------------------------------------------------------------
+def test_compare_passes_on_equal_outputs_and_within_tolerance():
+    expected = oracle.evaluate(small_case(0))
+    oracle.compare(expected, expected)
+    nudged = {k: v * (1 + 1e-12) for k, v in expected.items()}
+    oracle.compare(expected, {**nudged, "extra/key": np.zeros(3)})
+    with pytest.raises(AssertionError):
+        oracle.compare(expected, nudged, rtol=1e-13)
+
+
+def test_compare_names_wrong_missing_misshapen_and_mistyped_keys():
+    case = small_case(0, M=3, B=4)
+    expected = oracle.evaluate(case)
+    actual = dict(expected)
+    wrong = expected["dJ/policy/W0"].copy()
+    wrong[2, 1] += 1e-3
+    actual["dJ/policy/W0"] = wrong
+    del actual["J"]
+    actual["eta"] = expected["eta"].T  # (B, M) instead of (M, B)
+    actual["mu"] = expected["mu"].astype(np.float32)
+    with pytest.raises(AssertionError) as info:
+        oracle.compare(expected, actual)
+    message = str(info.value)
+    assert "4 of" in message
+    row = next(line for line in message.splitlines() if line.startswith("dJ/policy/W0"))
+    assert "(3, 5)" in row and "1.000e-03" in row and "(2, 1)" in row  # shape, max abs err, index
+    assert "missing keys (1): J" in message
+    assert "eta: expected shape (3, 4), got (4, 3)" in message
+    assert "mu: expected dtype float64, got float32" in message
+
+
+def test_compare_fails_on_nan_and_reports_worst_first():
+    expected = {"a": np.array([1.0, 2.0]), "b": np.array([[1.0, 1.0]]), "c": np.array(3.0)}
+    actual = {"a": np.array([1.0, np.nan]), "b": np.array([[1.0, 1.1]]), "c": np.array(3.0)}
+    with pytest.raises(AssertionError) as info:
+        oracle.compare(expected, actual)
+    lines = str(info.value).splitlines()
+    rows = [line.split()[0] for line in lines[3:5]]
+    assert rows == ["a", "b"] and "inf" in lines[3]
+    assert oracle.discrepancies(expected, actual)["b"].index == (0, 1)
+
+
+# --- files and the command line ---------------------------------------------------------------------------
+def test_export_and_load_round_trip(tmp_path):
+    case = small_case(9)
+    path = tmp_path / "case.npz"
+    oracle.export(path, case)
+    with np.load(path, allow_pickle=False) as f:
+        assert int(f["format_version"]) == oracle.FORMAT_VERSION and f["format_version"].shape == ()
+        assert str(f["model/hidden_activation"]) == "tanh"
+    loaded, expected = oracle.load(path)
+    assert list(loaded) == list(case) and all(np.array_equal(loaded[k], case[k]) for k in case)
+    assert all(loaded[k].dtype == case[k].dtype for k in case)
+    oracle.compare(expected, oracle.evaluate(case), rtol=0.0)
+    oracle.save_npz(path, {**case, "format_version": np.array(oracle.FORMAT_VERSION + 1)})
+    with pytest.raises(ValueError, match="format_version"):
+        oracle.load(path)
+
+
+def test_cli_export_check_verify(tmp_path, capsys):
+    case_path, theirs = tmp_path / "case.npz", tmp_path / "theirs.npz"
+    args = ["export", "--seed", "3", "--out", str(case_path), "--n", "2", "--m", "1", "--M", "2", "--B", "3",
+            "--T", "2", "--hidden", "4,3", "--activation", "swish", "--batch", "2"]
+    assert oracle.main(args) == 0
+    case, expected = oracle.load(case_path)
+    assert case["s0"].shape == (3, 2) and expected["eta"].shape == (2, 3)
+    assert str(case["policy/hidden_activation"]) == "swish" and case["policy/W2"].shape == (3, 1)
+
+    np.savez(theirs, **expected)
+    assert oracle.main(["check", str(case_path), str(theirs)]) == 0
+    assert "OK" in capsys.readouterr().out
+
+    bad = {**expected, "sigma": expected["sigma"] * 1.001}
+    del bad["dJ/s0"]
+    np.savez(theirs, **bad)
+    assert oracle.main(["check", str(case_path), str(theirs)]) == 1
+    printed = capsys.readouterr().out
+    assert "sigma" in printed and "max rel err" in printed and "missing keys (1): dJ/s0" in printed
+
+    assert oracle.main(["verify", str(case_path)]) == 0
+    assert oracle.main(["keys"]) == 0
+    assert "`dJ/policy/{key}`" in capsys.readouterr().out
+
+
+def test_cli_runs_as_a_module(tmp_path):
+    out = tmp_path / "c.npz"
+    cmd = [sys.executable, "-m", "dove_ref.oracle", "export", "--seed", "1", "--out", str(out), "--T", "1"]
+    result = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert out.exists() and "format_version 1" in result.stdout
+
+
+# --- golden cases -----------------------------------------------------------------------------------------
+def test_golden_files_are_the_golden_cases():
+    assert sorted(p.stem for p in GOLDEN.glob("*.npz")) == sorted(oracle.GOLDEN_CASES)
+
+
+@pytest.mark.parametrize("name", sorted(oracle.GOLDEN_CASES))
+def test_golden_case_is_reproduced(name):
+    """Today's code reproduces the committed outputs bit for bit (or to 1e-13 relative, with a warning)."""
+    path = GOLDEN / f"{name}.npz"
+    case, expected = oracle.load(path)  # also checks format_version
+    actual = oracle.evaluate(case)
+    assert list(actual) == list(expected), "keys changed: bump FORMAT_VERSION and regenerate (docs/oracle.md)"
+    differ = [k for k in expected if not (actual[k].dtype == expected[k].dtype and
+                                          np.array_equal(actual[k].view(np.uint64), expected[k].view(np.uint64)))]
+    if differ:
+        try:
+            oracle.compare(expected, actual, rtol=GOLDEN_RTOL)
+        except AssertionError as err:
+            raise AssertionError(
+                f"{path.name}: today's dove_ref no longer reproduces the golden outputs. If the mathematics "
+                f"changed on purpose, bump FORMAT_VERSION and run `python -m dove_ref.oracle golden tests/golden`."
+                f"\n{err}"
+            ) from None
+        warnings.warn(f"{path.name}: not bit-identical (within {GOLDEN_RTOL:g}) in {', '.join(differ)}", stacklevel=1)
+
+
+def test_golden_files_are_small():
+    for path in GOLDEN.glob("*.npz"):
+        assert path.stat().st_size < 40_000, path
+
+
+def test_write_golden_is_deterministic(tmp_path):
+    a, b = oracle.write_golden(tmp_path / "a"), oracle.write_golden(tmp_path / "b")
+    assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
+
+
+# --- documentation ----------------------------------------------------------------------------------------
+def _doc() -> str:
+    if DOC.exists():
+        return DOC.read_text()
+    readme = (ROOT / "README.md").read_text()  # once the section is pasted into the README
+    assert "Use as an oracle" in readme, "neither docs/oracle.md nor a README section 'Use as an oracle'"
+    return readme.split("Use as an oracle", 1)[1]
+
+
+def test_doc_mirrors_every_case_and_output_key():
+    doc = _doc()
+    missing = [key for key in (*oracle.CASE_KEYS, *oracle.OUTPUT_KEYS) if f"`{key}`" not in doc]
+    assert not missing, f"docs/oracle.md does not document {missing}"
+    rows = [line for line in (oracle.key_table(oracle.CASE_KEYS) + "\n" + oracle.key_table(oracle.OUTPUT_KEYS))
+            .splitlines()[2:] if line.startswith("| `")]
+    stale = [row for row in rows if row not in doc]
+    assert not stale, "docs/oracle.md's key tables differ from `python -m dove_ref.oracle keys`:\n" + "\n".join(stale)
+    assert f"format_version = {oracle.FORMAT_VERSION}" in doc
+    for phrase in ("sqrt(var + eps_sigma)", "in_std", "tanh", "gamma^T", "python -m dove_ref.oracle golden"):
+        assert phrase in doc
+
+
+# --- the independent PyTorch implementation ---------------------------------------------------------------
+def test_torch_implementation_agrees(capsys):
+    try:
+        import torch  # noqa: F401
+    except ImportError as err:
+        pytest.skip(f"torch is not installed: examples/torch_oracle.py needs it (pip install torch) ({err})")
+    spec = importlib.util.spec_from_file_location("torch_oracle", ROOT / "examples" / "torch_oracle.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    status = module.main([])
+    printed = capsys.readouterr().out
+    assert status == 0, printed
+    assert "OK: every key" in printed and "dJ/policy/W0" in printed
