@@ -80,7 +80,7 @@ class DOVE:
         self.episode = 0
         # floors in data units (see Config.input_std_floor, target_std_floor, perturb_floor)
         self.input_floor = cfg.input_std_floor * np.concatenate([self.obs_scale, half_range])
-        self.target_floor = cfg.target_std_floor * np.append(self.obs_scale, 1.0)
+        self.target_floor = np.append(cfg.target_std_floor * self.obs_scale, cfg.reward_std_floor)
         self.start_floor = cfg.perturb_floor * self.obs_scale
 
     def act(self, obs: object) -> np.ndarray:

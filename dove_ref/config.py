@@ -58,7 +58,10 @@ class Config:
     input_std_floor: float = 0.1
     """Model input normalisation: std >= input_std_floor * scale (observation scale, action half-range)."""
     target_std_floor: float = 0.05
-    """Model target normalisation: std >= target_std_floor * scale (observation scale for s' - s, 1 for r)."""
+    """Model target normalisation of s' - s: std >= target_std_floor * observation scale."""
+    reward_std_floor: float = 1.0
+    """Model target normalisation of r: std >= reward_std_floor. It sets the scale at which particles
+    disagree about rewards where there is no data: our prior that unexplored rewards are of order 1."""
     # --- Policy and optimistic value function, eq. (6) -------------------------------------------------
     policy_hidden: tuple[int, ...] = (64, 64)
     """Hidden widths of the deterministic policy pi_theta."""
@@ -103,7 +106,7 @@ class Config:
         if not self.beta >= 0.0:  # also rejects NaN
             raise ValueError(f"Config.beta: expected beta >= 0 (beta = 0 is greedy), got {self.beta!r}")
         positive = ["eps_sigma", "perturb_floor", "model_lr", "input_std_floor", "target_std_floor",
-                    "policy_lr", "policy_init_scale", "value_lr", "value_init_scale", "value_scale",
+                    "reward_std_floor", "policy_lr", "policy_init_scale", "value_lr", "value_init_scale", "value_scale",
                     "adam_eps"]
         for name in positive:
             value = getattr(self, name)
@@ -138,3 +141,18 @@ class Config:
         if unknown:
             raise ValueError(f"Config: unknown fields {sorted(unknown)}")
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+
+def field_docs() -> dict[str, str]:
+    """Each Config field's docstring, read from this file's source (for --help and the README)."""
+    import ast
+    import inspect
+    import itertools
+
+    tree = ast.parse(inspect.getsource(Config))
+    body = tree.body[0].body
+    docs = {}
+    for node, after in itertools.pairwise(body):
+        if isinstance(node, ast.AnnAssign) and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
+            docs[node.target.id] = " ".join(str(after.value.value).split())
+    return docs

@@ -1,0 +1,84 @@
+"""Checkpoints: the agent's whole state as one flat `.npz`, written atomically, restored bit for bit.
+
+A checkpoint holds everything that the rest of a run depends on: the three networks (keys as in the
+oracle, `policy/W0`, `model/in_std`, ...), the three Adam states (`opt/{net}/m/{key}`, `.../v/...`,
+`opt/{net}/step`), memory (`memory/s`, ...), the state of every RNG stream (`rng/{name}`, JSON), the
+episode counter and the Config (JSON). A run resumed from it gives the same numbers, bit for bit, as
+the run that was not interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from dove_ref.adam import AdamState
+from dove_ref.agent import DOVE
+from dove_ref.config import Config
+from dove_ref.memory import Memory
+
+CHECKPOINT_VERSION = 1
+
+
+def _rngs(agent: DOVE) -> dict[str, np.random.Generator]:
+    members = {f"member{i}": rng for i, rng in enumerate(agent.member_rngs)}
+    return {"start": agent.start_rng, "reset": agent.reset_rng, **members}
+
+
+def agent_state(agent: DOVE) -> dict[str, np.ndarray]:
+    """The agent's state as a flat dict of arrays (see module docstring)."""
+    state: dict[str, np.ndarray] = {
+        "checkpoint_version": np.array(CHECKPOINT_VERSION),
+        "episode": np.array(agent.episode),
+        "config": np.array(json.dumps(agent.config.to_dict())),
+    }
+    for net, params in agent.networks().items():
+        state.update({f"{net}/{k}": v for k, v in params.items()})
+    for net, opt in agent.optimisers().items():
+        state.update({f"opt/{net}/m/{k}": v for k, v in opt.m.items()})
+        state.update({f"opt/{net}/v/{k}": v for k, v in opt.v.items()})
+        state[f"opt/{net}/step"] = np.array(opt.step)
+    state.update({f"memory/{k}": v for k, v in agent.memory._asdict().items()})
+    state.update({f"rng/{k}": np.array(json.dumps(g.bit_generator.state)) for k, g in _rngs(agent).items()})
+    return state
+
+
+def _sub(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
+    return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
+
+
+def restore_agent(state: dict[str, np.ndarray], observation_space: object, action_space: object) -> DOVE:
+    """A DOVE agent whose every array and RNG stream equals the one `agent_state` saved."""
+    version = int(state["checkpoint_version"])
+    if version != CHECKPOINT_VERSION:
+        raise ValueError(f"checkpoint: expected version {CHECKPOINT_VERSION}, got {version}")
+    agent = DOVE(observation_space, action_space, Config.from_dict(json.loads(str(state["config"]))))
+    agent.policy, agent.value, agent.model = (_sub(state, f"{net}/") for net in ("policy", "value", "model"))
+    for net in ("policy", "value", "model"):
+        opt = AdamState(_sub(state, f"opt/{net}/m/"), _sub(state, f"opt/{net}/v/"), int(state[f"opt/{net}/step"]))
+        setattr(agent, f"{net}_opt", opt)
+    agent.memory = Memory(**_sub(state, "memory/"))
+    for name, rng in _rngs(agent).items():
+        rng.bit_generator.state = json.loads(str(state[f"rng/{name}"]))
+    agent.episode = int(state["episode"])
+    return agent
+
+
+def save_checkpoint(agent: DOVE, path: str | Path) -> None:
+    """Write the agent's state to `path` atomically (a crash leaves the old checkpoint intact)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **agent_state(agent))
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | Path, observation_space: object, action_space: object) -> DOVE:
+    """Restore an agent saved by `save_checkpoint`."""
+    with np.load(path, allow_pickle=False) as data:
+        return restore_agent({k: data[k] for k in data.files}, observation_space, action_space)

@@ -1,0 +1,137 @@
+"""Figures: the panels of the paper's Figure 1 for a run, and Figure 2-style learning curves for a sweep.
+
+matplotlib is an optional extra (`pip install -e ".[plot]"`), imported only when a figure is drawn.
+
+    python -m dove_ref.plots runs/sparse_pendulum-dove-seed0      # figures of one run
+    python -m dove_ref.plots --sweep runs/sweep-sparse_pendulum   # learning curves of a sweep
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+MAP_TITLES = {
+    "reward_mean": "learned reward, mean over particles",
+    "reward_std": "learned reward, std over particles",
+    "value": "optimistic value V(s)",
+    "return_std": "return std sigma(s), eq. (4)",
+    "action": "policy pi(s)",
+    "ucb": "UCB return mu + beta sigma, eq. (5)",
+}
+
+
+def _pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as err:
+        raise ImportError('figures need matplotlib: pip install -e ".[plot]"') from err
+    return plt
+
+
+def _load_maps(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _map_panels(maps: dict[str, np.ndarray], keys: list[str], title: str, path: Path) -> Path:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
+    extent = [maps["X"].min(), maps["X"].max(), maps["Y"].min(), maps["Y"].max()]
+    for ax, key in zip(axes[0], keys):
+        im = ax.imshow(maps[key], origin="lower", extent=extent, aspect="auto", cmap="viridis")
+        ax.set(title=MAP_TITLES[key], xlabel=str(maps["x_label"]), ylabel=str(maps["y_label"]))
+        fig.colorbar(im, ax=ax)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_learning(records: list[dict], path: Path, title: str) -> Path:
+    """Episodic return and steps in the goal region against episodes."""
+    plt = _pyplot()
+    episodes = [r["episode"] for r in records]
+    fig, (ax_r, ax_g) = plt.subplots(1, 2, figsize=(9, 3.4))
+    ax_r.plot(episodes, [r["return"] for r in records], marker="o")
+    ax_r.set(xlabel="episode", ylabel="return", title="episodic return")
+    ax_g.plot(episodes, [r["goal_steps"] for r in records], marker="o", color="tab:green")
+    ax_g.set(xlabel="episode", ylabel="steps in goal region", title="goal steps")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_run(run_dir: Path) -> list[Path]:
+    """Figure 1's panels for one run directory; returns the files written."""
+    run_dir = Path(run_dir)
+    records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    written = [plot_learning(records, run_dir / "learning_curve.png", run_dir.name)]
+    map_files = sorted((run_dir / "maps").glob("ep*.npz"))
+    if not map_files:
+        return written
+    final = _load_maps(map_files[-1])
+    last = len(map_files) - 1
+    written.append(_map_panels(final, ["reward_mean", "reward_std"], f"(A) reward after episode {last}",
+                               run_dir / "fig1_reward.png"))
+    written.append(_map_panels(final, ["value", "return_std"], f"(B) value after episode {last}",
+                               run_dir / "fig1_value.png"))
+    written.append(_map_panels(final, ["action"], f"(C) policy after episode {last}", run_dir / "fig1_policy.png"))
+    first = next((r["episode"] for r in records if r["goal_steps"] > 0), None)
+    if first is not None and (run_dir / "maps" / f"ep{first:03d}.npz").exists():
+        for label, ep in (("before", first - 1), ("after", first)):
+            written.append(_map_panels(
+                _load_maps(run_dir / "maps" / f"ep{ep:03d}.npz"), ["value", "return_std"],
+                f"({'D' if label == 'before' else 'E'}) {label} episode {first}, the first with reward",
+                run_dir / f"fig1_{label}_first_reward.png"))
+    return written
+
+
+def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
+    """Figure 2-style curves: per variant, the mean over seeds of `metric` per episode, +- one std."""
+    plt = _pyplot()
+    sweep_dir = Path(sweep_dir)
+    curves: dict[str, list[list[float]]] = {}
+    for summary_path in sorted(sweep_dir.glob("*/summary.json")):
+        summary = json.loads(summary_path.read_text())
+        key = "returns" if metric == "return" else metric
+        curves.setdefault(summary["variant"], []).append(summary[key])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for variant, runs in sorted(curves.items()):
+        length = min(len(r) for r in runs)
+        data = np.array([r[:length] for r in runs], dtype=np.float64)
+        episodes = np.arange(1, length + 1)
+        mean, std = data.mean(axis=0), data.std(axis=0)
+        ax.plot(episodes, mean, label=f"{variant} ({len(runs)} seeds)")
+        ax.fill_between(episodes, mean - std, mean + std, alpha=0.25)
+    ax.set(xlabel="episode", ylabel=metric, title=sweep_dir.name)
+    ax.legend()
+    fig.tight_layout()
+    path = sweep_dir / f"learning_curves_{metric}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Figures of a DOVE run or sweep.")
+    parser.add_argument("directory", type=Path)
+    parser.add_argument("--sweep", action="store_true", help="the directory is a sweep: draw learning curves")
+    parser.add_argument("--metric", default="return", help="sweep metric: return or goal_steps")
+    args = parser.parse_args(argv)
+    paths = [plot_sweep(args.directory, args.metric)] if args.sweep else plot_run(args.directory)
+    for path in paths:
+        print(path)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+"""The tasks of the paper, each an env id and the Config defaults we chose for it (Appendix A is not
+public: every value here is ours, and was picked on the task named).
+
+    sparse_pendulum      dove_envs/SparsePendulum-v0      section 7.1, Figure 1
+    sparse_mountain_car  dove_envs/SparseMountainCar-v0   Appendix B
+    hopper               dove_envs/Hopper-v0              section 7.2 (pymunk stand-in for MuJoCo's Hopper)
+    reacher_mujoco, hopper_mujoco, half_cheetah_mujoco    MuJoCo's v5 envs (the `mujoco` extra)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dove_ref.config import Config
+from dove_ref.maps import Plane
+from dove_ref.runs import Task
+
+
+def pendulum_obs(th: np.ndarray, thdot: np.ndarray) -> np.ndarray:
+    """(angle, angular velocity) -> the pendulum's observation [cos th, sin th, thdot]."""
+    return np.stack([np.cos(th), np.sin(th), thdot], axis=-1)
+
+
+def mountain_car_obs(x: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(position, velocity) -> the mountain car's observation [x, v]."""
+    return np.stack([x, v], axis=-1)
+
+
+TASKS: dict[str, Task] = {
+    "sparse_pendulum": Task(
+        name="sparse_pendulum",
+        env_id="dove_envs/SparsePendulum-v0",
+        config=Config(),  # the Config defaults were chosen on this task
+        plane=Plane("angle theta (rad, 0 = upright)", (-np.pi, np.pi), "angular velocity (rad/s)", (-8.0, 8.0),
+                    pendulum_obs),
+    ),
+    "sparse_mountain_car": Task(
+        name="sparse_mountain_car",
+        env_id="dove_envs/SparseMountainCar-v0",
+        config=Config(K=15),
+        plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
+    ),
+    "hopper": Task(
+        name="hopper",
+        env_id="dove_envs/Hopper-v0",
+        config=Config(K=30, T=15, B=100, batch_size=256, model_hidden=(200, 200), policy_hidden=(200, 200),
+                      value_hidden=(200, 200), model_steps=500),
+    ),
+    "reacher_mujoco": Task(name="reacher_mujoco", env_id="Reacher-v5", config=Config(K=100, T=10)),
+    "hopper_mujoco": Task(name="hopper_mujoco", env_id="Hopper-v5", config=Config(K=100, T=15)),
+    "half_cheetah_mujoco": Task(name="half_cheetah_mujoco", env_id="HalfCheetah-v5", config=Config(K=100, T=10)),
+}
+"""Every task that the examples and `dove_ref.sweep` know by name."""

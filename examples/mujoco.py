@@ -1,0 +1,20 @@
+"""DOVE on MuJoCo's Reacher-v5, Hopper-v5 or HalfCheetah-v5 (the paper's benchmark tasks, section 7.2).
+
+Needs the optional extra: pip install -e ".[mujoco]"
+
+    python examples/mujoco.py reacher_mujoco                # 100 episodes of Reacher-v5 (5,000 steps)
+    python examples/mujoco.py hopper_mujoco --episodes 20
+    python examples/mujoco.py half_cheetah_mujoco --variant dve
+"""
+
+import sys
+
+from dove_ref.runs import main
+from dove_ref.tasks import TASKS
+
+MUJOCO_TASKS = ["reacher_mujoco", "hopper_mujoco", "half_cheetah_mujoco"]
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2 or sys.argv[1] not in MUJOCO_TASKS:
+        sys.exit(f"usage: python examples/mujoco.py {{{','.join(MUJOCO_TASKS)}}} [flags]")
+    main(TASKS[sys.argv[1]], sys.argv[2:])
