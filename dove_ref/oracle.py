@@ -16,24 +16,34 @@ The ensemble axis is first everywhere: eta is (M, B). On the command line:
     python -m dove_ref.oracle check case.npz theirs.npz
     python -m dove_ref.oracle verify tests/golden/*.npz
     python -m dove_ref.oracle golden tests/golden
+
+Comparison (`compare`, `discrepancies`, ...) lives in dove_ref.oracle_compare, files and the command line
+(`export`, `load`, `main`, ...) in dove_ref.oracle_files; this module re-exports them (see __all__).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
-import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_step
 from dove_ref.ensemble import model_loss
 from dove_ref.mlp import ACTIVATIONS, Params, init_mlp, n_layers, trainable_keys
+from dove_ref.oracle_compare import Discrepancy, compare, discrepancies, format_table
+from dove_ref.oracle_files import EXPECTED_PREFIX, export, load, load_npz, main, save_npz
 from dove_ref.rollout import ucb_rollout, ucb_rollout_backward
 from dove_ref.value import value_loss
+
+# The public API. Discrepancy, compare, discrepancies, format_table come from dove_ref.oracle_compare;
+# EXPECTED_PREFIX, export, load, load_npz, main, save_npz from dove_ref.oracle_files.
+__all__ = [
+    "CASE_KEYS", "EXPECTED_PREFIX", "FORMAT_VERSION", "GOLDEN_CASES", "NETS", "OUTPUT_KEYS", "Case", "Discrepancy",
+    "adam_keys", "check_case", "compare", "discrepancies", "evaluate", "export", "format_table", "key_table", "load",
+    "load_npz", "main", "net_params", "output_keys", "random_case", "save_npz", "write_golden",
+]
 
 Case = dict[str, np.ndarray]
 
@@ -44,8 +54,6 @@ keys, bumps it and regenerates the golden files (`python -m dove_ref.oracle gold
 NETS = ("policy", "model", "value")
 """The networks of a case, each stored under `{net}/...` as an mlp record."""
 
-EXPECTED_PREFIX = "expected/"
-"""In an exported file, `evaluate`'s outputs are stored as `expected/{output key}`."""
 
 CASE_KEYS: dict[str, tuple[str, str]] = {
     "{net}/W{i}": ("(d_i, d_{i+1}); model: (M, d_i, d_{i+1})", "weights of layer i, applied as h @ W"),
@@ -103,6 +111,13 @@ which random_case sets to the policy's)."""
 
 _SCALARS = ("gamma", "beta", "eps_sigma", "adam/lr", "adam/beta1", "adam/beta2", "adam/eps")
 _INTEGERS = ("T", "adam/step")
+
+
+def key_table(keys: Mapping[str, tuple[str, str]]) -> str:
+    """A markdown table of CASE_KEYS or OUTPUT_KEYS (what docs/oracle.md shows)."""
+    lines = ["| key | shape | meaning |", "|---|---|---|"]
+    lines += [f"| `{key}` | {shape} | {meaning} |" for key, (shape, meaning) in keys.items()]
+    return "\n".join(lines)
 
 
 # --- reading a case ------------------------------------------------------------------------------------
@@ -370,142 +385,7 @@ def evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
-# --- comparing -----------------------------------------------------------------------------------------
-class Discrepancy(NamedTuple):
-    """The worst entry of one key: max |actual - expected|, that relative to max |expected|, where."""
-
-    key: str
-    shape: tuple[int, ...]
-    max_abs: float
-    max_rel: float
-    scale: float
-    index: tuple[int, ...]
-    expected: object
-    actual: object
-
-
-def discrepancies(expected: Mapping[str, np.ndarray], actual: Mapping[str, object]) -> dict[str, Discrepancy]:
-    """Per key present in both with equal shape and dtype: the worst entry (see `compare` for the metric)."""
-    rows = {}
-    for key, exp in expected.items():
-        if key not in actual:
-            continue
-        exp, act = np.asarray(exp), np.asarray(actual[key])
-        if exp.shape != act.shape or exp.dtype != act.dtype:
-            continue
-        if exp.dtype.kind not in "fiub":  # strings: equal or not
-            err = np.where(exp == act, 0.0, np.inf)
-            scale = 1.0
-        else:
-            e, a = exp.astype(np.float64), act.astype(np.float64)
-            with np.errstate(invalid="ignore", over="ignore"):
-                err = np.abs(a - e)
-            both_nan = np.isnan(e) & np.isnan(a)
-            err = np.where(both_nan, 0.0, np.where(np.isnan(err), np.inf, err))
-            scale = float(np.max(np.abs(np.where(np.isnan(e), 0.0, e)), initial=0.0))
-        if err.size == 0:
-            rows[key] = Discrepancy(key, exp.shape, 0.0, 0.0, 0.0, (), None, None)
-            continue
-        index = tuple(int(i) for i in np.unravel_index(int(np.argmax(err)), err.shape))
-        worst = float(err[index])
-        rel = worst / scale if scale > 0 else (0.0 if worst == 0 else np.inf)
-        rows[key] = Discrepancy(key, exp.shape, worst, rel, scale, index, exp[index].item(), act[index].item())
-    return rows
-
-
-def _fmt(x: object) -> str:
-    return f"{x:.17g}" if isinstance(x, float) else str(x)
-
-
-def format_table(rows: Sequence[Discrepancy]) -> str:
-    """The rows as an aligned text table: key, shape, max abs err, max rel err, index, expected, actual."""
-    header = ("key", "shape", "max abs err", "max rel err", "index", "expected", "actual")
-    body = [(r.key, str(r.shape), f"{r.max_abs:.3e}", f"{r.max_rel:.3e}", str(r.index), _fmt(r.expected),
-             _fmt(r.actual)) for r in rows]
-    widths = [max(len(line[j]) for line in (header, *body)) for j in range(len(header))]
-    return "\n".join("  ".join(cell.ljust(w) for cell, w in zip(line, widths)).rstrip() for line in (header, *body))
-
-
-def compare(
-    expected: Mapping[str, np.ndarray], actual: Mapping[str, object], *, rtol: float = 1e-10, atol: float = 0.0
-) -> None:
-    """Raise AssertionError unless every key of `expected` is in `actual` and matches.
-
-    A key matches if its shape and dtype are equal and max |actual - expected| <= atol + rtol * max
-    |expected| (the error relative to the key's scale, so an entry that is ~0 by cancellation does not
-    fail on rounding). NaN where a value is expected fails. The message is a table of the worst entry
-    of each failing key, worst first, followed by missing keys and shape and dtype mismatches by name.
-    Keys of `actual` not in `expected` are ignored.
-    """
-    missing = [key for key in expected if key not in actual]
-    shapes, dtypes = [], []
-    for key, exp in expected.items():
-        if key in actual:
-            exp, act = np.asarray(exp), np.asarray(actual[key])
-            if exp.shape != act.shape:
-                shapes.append(f"  {key}: expected shape {exp.shape}, got {act.shape}")
-            elif exp.dtype != act.dtype:
-                dtypes.append(f"  {key}: expected dtype {exp.dtype}, got {act.dtype}")
-    rows = discrepancies(expected, actual)
-    failing = sorted(
-        (r for r in rows.values() if not r.max_abs <= atol + rtol * r.scale),
-        key=lambda r: -r.max_rel,
-    )
-    if not (missing or shapes or dtypes or failing):
-        return
-    bad = len(failing) + len(missing) + len(shapes) + len(dtypes)
-    lines = [f"oracle mismatch: {bad} of {len(expected)} keys differ "
-             f"(a key passes if max|actual - expected| <= atol + rtol * max|expected|, rtol={rtol:g}, atol={atol:g})"]
-    if failing:
-        lines += ["", format_table(failing)]
-    if missing:
-        lines += ["", f"missing keys ({len(missing)}): " + ", ".join(missing)]
-    if shapes:
-        lines += ["", f"shape mismatches ({len(shapes)}):", *shapes]
-    if dtypes:
-        lines += ["", f"dtype mismatches ({len(dtypes)}):", *dtypes]
-    raise AssertionError("\n".join(lines))
-
-
-# --- files ---------------------------------------------------------------------------------------------
-def save_npz(path: str | Path, arrays: Mapping[str, np.ndarray]) -> None:
-    """Write `arrays` as a compressed .npz, byte-for-byte reproducible (fixed timestamps), no pickles."""
-    with zipfile.ZipFile(path, "w") as zf:
-        for key, value in arrays.items():
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            with zf.open(info, "w") as f:
-                np.lib.format.write_array(f, np.asarray(value), allow_pickle=False)
-
-
-def load_npz(path: str | Path) -> dict[str, np.ndarray]:
-    """Every array of an .npz file, loaded without pickles."""
-    with np.load(path, allow_pickle=False) as f:
-        return {key: f[key] for key in f.files}
-
-
-def export(path: str | Path, case: Mapping[str, np.ndarray], expected: Mapping[str, np.ndarray] | None = None) -> None:
-    """Write one file: the case, `expected/{key}` for every output (evaluated here if not given), format_version."""
-    expected = evaluate(case) if expected is None else expected
-    save_npz(path, {**case, **{EXPECTED_PREFIX + k: v for k, v in expected.items()},
-                    "format_version": np.array(FORMAT_VERSION, dtype=np.int64)})
-
-
-def load(path: str | Path) -> tuple[Case, dict[str, np.ndarray]]:
-    """(case, expected) from a file written by `export`; ValueError if its format_version is not ours."""
-    arrays = load_npz(path)
-    if "format_version" not in arrays:
-        raise ValueError(f"{path}: no format_version; not a file written by dove_ref.oracle export")
-    version = int(arrays.pop("format_version"))
-    if version != FORMAT_VERSION:
-        raise ValueError(f"{path}: format_version {version}, this dove_ref reads {FORMAT_VERSION}; "
-                         "re-export it with this version")
-    expected = {k[len(EXPECTED_PREFIX):]: v for k, v in arrays.items() if k.startswith(EXPECTED_PREFIX)}
-    case = {k: v for k, v in arrays.items() if not k.startswith(EXPECTED_PREFIX)}
-    return case, expected
-
-
+# --- golden cases --------------------------------------------------------------------------------------
 GOLDEN_CASES: dict[str, dict] = {
     "tanh_M1_T1": {"seed": 101, "n": 2, "m": 1, "M": 1, "B": 3, "T": 1, "hidden": (4,), "activation": "tanh",
                    "batch": 3},
@@ -528,90 +408,6 @@ def write_golden(directory: str | Path) -> list[Path]:
         export(path, random_case(**kwargs))
         paths.append(path)
     return paths
-
-
-def key_table(keys: Mapping[str, tuple[str, str]]) -> str:
-    """A markdown table of CASE_KEYS or OUTPUT_KEYS (what docs/oracle.md shows)."""
-    lines = ["| key | shape | meaning |", "|---|---|---|"]
-    lines += [f"| `{key}` | {shape} | {meaning} |" for key, (shape, meaning) in keys.items()]
-    return "\n".join(lines)
-
-
-# --- command line --------------------------------------------------------------------------------------
-def _widths(text: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(w) for w in text.split(",") if w.strip())
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 32,32, got {text!r}") from err
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m dove_ref.oracle", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("export", help="write one random case with its expected outputs to an .npz")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out", required=True, help="output .npz path")
-    for name, default in (("n", 3), ("m", 2), ("M", 3), ("B", 4), ("T", 3), ("batch", 5)):
-        p.add_argument(f"--{name}", type=int, default=default, help=f"(default {default})")
-    p.add_argument("--hidden", type=_widths, default=(8,), help="hidden widths, comma-separated (default 8)")
-    p.add_argument("--activation", default="tanh", choices=sorted(ACTIVATIONS), help="(default tanh)")
-    p = sub.add_parser("check", help="compare outputs saved by another implementation with a case's expected")
-    p.add_argument("case", help="a file written by export")
-    p.add_argument("theirs", help="an .npz holding the output keys (eta, mu, ..., dJ/s0, ...)")
-    p.add_argument("--rtol", type=float, default=1e-10)
-    p.add_argument("--atol", type=float, default=0.0)
-    p = sub.add_parser("verify", help="recompute exported files with this dove_ref and compare")
-    p.add_argument("files", nargs="+")
-    p.add_argument("--rtol", type=float, default=1e-13)
-    p = sub.add_parser("golden", help="regenerate the golden files")
-    p.add_argument("directory", nargs="?", default="tests/golden")
-    sub.add_parser("keys", help="print the case and output keys as markdown tables")
-    args = parser.parse_args(argv)
-
-    if args.command == "export":
-        case = random_case(args.seed, n=args.n, m=args.m, M=args.M, B=args.B, T=args.T, hidden=args.hidden,
-                           activation=args.activation, batch=args.batch)
-        export(args.out, case)
-        print(f"wrote {args.out}: {len(case)} case keys, {len(output_keys(case))} expected outputs, "
-              f"format_version {FORMAT_VERSION}")
-        return 0
-    if args.command == "check":
-        try:
-            _, expected = load(args.case)
-            theirs = load_npz(args.theirs)
-        except (OSError, ValueError) as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-        try:
-            compare(expected, theirs, rtol=args.rtol, atol=args.atol)
-        except AssertionError as err:
-            print(f"{args.theirs} does not match {args.case}:\n{err}")
-            return 1
-        worst = max(discrepancies(expected, theirs).values(), key=lambda r: r.max_rel)
-        print(f"OK: all {len(expected)} keys match (worst: {worst.key}, max rel err {worst.max_rel:.2e})")
-        return 0
-    if args.command == "verify":
-        status = 0
-        for path in args.files:
-            try:
-                case, expected = load(path)
-            except (OSError, ValueError) as err:
-                print(f"error: {err}", file=sys.stderr)
-                status = 2
-                continue
-            try:
-                compare(expected, evaluate(case), rtol=args.rtol)
-                print(f"OK: {path}")
-            except AssertionError as err:
-                print(f"FAIL: {path}\n{err}")
-                status = 1
-        return status
-    if args.command == "golden":
-        for path in write_golden(args.directory):
-            print(f"wrote {path} ({path.stat().st_size} bytes)")
-        return 0
-    print(f"Case keys\n\n{key_table(CASE_KEYS)}\n\nOutput keys\n\n{key_table(OUTPUT_KEYS)}")
-    return 0
 
 
 if __name__ == "__main__":

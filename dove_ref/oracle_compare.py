@@ -1,0 +1,113 @@
+"""Comparing outputs with the oracle's: the worst entry per key, as a table, and `compare`'s verdict.
+
+Works on any two mappings of key -> array (an `evaluate` output and another implementation's), so it
+knows nothing of the contract's keys. `dove_ref.oracle` re-exports every name here.
+
+    compare(expected, actual, rtol=1e-10)          # AssertionError: a table of the worst mismatches
+    rows = discrepancies(expected, actual)         # key -> Discrepancy, the worst entry of that key
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["Discrepancy", "compare", "discrepancies", "format_table"]
+
+
+class Discrepancy(NamedTuple):
+    """The worst entry of one key: max |actual - expected|, that relative to max |expected|, where."""
+
+    key: str
+    shape: tuple[int, ...]
+    max_abs: float
+    max_rel: float
+    scale: float
+    index: tuple[int, ...]
+    expected: object
+    actual: object
+
+
+def discrepancies(expected: Mapping[str, np.ndarray], actual: Mapping[str, object]) -> dict[str, Discrepancy]:
+    """Per key present in both with equal shape and dtype: the worst entry (see `compare` for the metric)."""
+    rows = {}
+    for key, exp in expected.items():
+        if key not in actual:
+            continue
+        exp, act = np.asarray(exp), np.asarray(actual[key])
+        if exp.shape != act.shape or exp.dtype != act.dtype:
+            continue
+        if exp.dtype.kind not in "fiub":  # strings: equal or not
+            err = np.where(exp == act, 0.0, np.inf)
+            scale = 1.0
+        else:
+            e, a = exp.astype(np.float64), act.astype(np.float64)
+            with np.errstate(invalid="ignore", over="ignore"):
+                err = np.abs(a - e)
+            both_nan = np.isnan(e) & np.isnan(a)
+            err = np.where(both_nan, 0.0, np.where(np.isnan(err), np.inf, err))
+            scale = float(np.max(np.abs(np.where(np.isnan(e), 0.0, e)), initial=0.0))
+        if err.size == 0:
+            rows[key] = Discrepancy(key, exp.shape, 0.0, 0.0, 0.0, (), None, None)
+            continue
+        index = tuple(int(i) for i in np.unravel_index(int(np.argmax(err)), err.shape))
+        worst = float(err[index])
+        rel = worst / scale if scale > 0 else (0.0 if worst == 0 else np.inf)
+        rows[key] = Discrepancy(key, exp.shape, worst, rel, scale, index, exp[index].item(), act[index].item())
+    return rows
+
+
+def _fmt(x: object) -> str:
+    return f"{x:.17g}" if isinstance(x, float) else str(x)
+
+
+def format_table(rows: Sequence[Discrepancy]) -> str:
+    """The rows as an aligned text table: key, shape, max abs err, max rel err, index, expected, actual."""
+    header = ("key", "shape", "max abs err", "max rel err", "index", "expected", "actual")
+    body = [(r.key, str(r.shape), f"{r.max_abs:.3e}", f"{r.max_rel:.3e}", str(r.index), _fmt(r.expected),
+             _fmt(r.actual)) for r in rows]
+    widths = [max(len(line[j]) for line in (header, *body)) for j in range(len(header))]
+    return "\n".join("  ".join(cell.ljust(w) for cell, w in zip(line, widths)).rstrip() for line in (header, *body))
+
+
+def compare(
+    expected: Mapping[str, np.ndarray], actual: Mapping[str, object], *, rtol: float = 1e-10, atol: float = 0.0
+) -> None:
+    """Raise AssertionError unless every key of `expected` is in `actual` and matches.
+
+    A key matches if its shape and dtype are equal and max |actual - expected| <= atol + rtol * max
+    |expected| (the error relative to the key's scale, so an entry that is ~0 by cancellation does not
+    fail on rounding). NaN where a value is expected fails. The message is a table of the worst entry
+    of each failing key, worst first, followed by missing keys and shape and dtype mismatches by name.
+    Keys of `actual` not in `expected` are ignored.
+    """
+    missing = [key for key in expected if key not in actual]
+    shapes, dtypes = [], []
+    for key, exp in expected.items():
+        if key in actual:
+            exp, act = np.asarray(exp), np.asarray(actual[key])
+            if exp.shape != act.shape:
+                shapes.append(f"  {key}: expected shape {exp.shape}, got {act.shape}")
+            elif exp.dtype != act.dtype:
+                dtypes.append(f"  {key}: expected dtype {exp.dtype}, got {act.dtype}")
+    rows = discrepancies(expected, actual)
+    failing = sorted(
+        (r for r in rows.values() if not r.max_abs <= atol + rtol * r.scale),
+        key=lambda r: -r.max_rel,
+    )
+    if not (missing or shapes or dtypes or failing):
+        return
+    bad = len(failing) + len(missing) + len(shapes) + len(dtypes)
+    lines = [f"oracle mismatch: {bad} of {len(expected)} keys differ "
+             f"(a key passes if max|actual - expected| <= atol + rtol * max|expected|, rtol={rtol:g}, atol={atol:g})"]
+    if failing:
+        lines += ["", format_table(failing)]
+    if missing:
+        lines += ["", f"missing keys ({len(missing)}): " + ", ".join(missing)]
+    if shapes:
+        lines += ["", f"shape mismatches ({len(shapes)}):", *shapes]
+    if dtypes:
+        lines += ["", f"dtype mismatches ({len(dtypes)}):", *dtypes]
+    raise AssertionError("\n".join(lines))

@@ -1,0 +1,150 @@
+"""The oracle's files and command line: reproducible .npz IO, `export`/`load`, `main`.
+
+An exported file is one .npz of the case's keys, `expected/{output key}` for each of `evaluate`'s outputs
+and a 0-d int64 `format_version`. `dove_ref.oracle` re-exports every name here, and its
+`python -m dove_ref.oracle export|check|verify|golden|keys` runs `main`.
+
+`export`, `load` and `main` need the contract (`evaluate`, `FORMAT_VERSION`, ...) of `dove_ref.oracle`,
+which imports this module: they import it when called, never at import time, so there is no import cycle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import zipfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from dove_ref.mlp import ACTIVATIONS
+from dove_ref.oracle_compare import compare, discrepancies
+
+__all__ = ["EXPECTED_PREFIX", "export", "load", "load_npz", "main", "save_npz"]
+
+EXPECTED_PREFIX = "expected/"
+"""In an exported file, `evaluate`'s outputs are stored as `expected/{output key}`."""
+
+
+# --- files ---------------------------------------------------------------------------------------------
+def save_npz(path: str | Path, arrays: Mapping[str, np.ndarray]) -> None:
+    """Write `arrays` as a compressed .npz, byte-for-byte reproducible (fixed timestamps), no pickles."""
+    with zipfile.ZipFile(path, "w") as zf:
+        for key, value in arrays.items():
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w") as f:
+                np.lib.format.write_array(f, np.asarray(value), allow_pickle=False)
+
+
+def load_npz(path: str | Path) -> dict[str, np.ndarray]:
+    """Every array of an .npz file, loaded without pickles."""
+    with np.load(path, allow_pickle=False) as f:
+        return {key: f[key] for key in f.files}
+
+
+def export(path: str | Path, case: Mapping[str, np.ndarray], expected: Mapping[str, np.ndarray] | None = None) -> None:
+    """Write one file: the case, `expected/{key}` for every output (evaluated here if not given), format_version."""
+    from dove_ref.oracle import FORMAT_VERSION, evaluate  # when called: dove_ref.oracle imports this module
+
+    expected = evaluate(case) if expected is None else expected
+    save_npz(path, {**case, **{EXPECTED_PREFIX + k: v for k, v in expected.items()},
+                    "format_version": np.array(FORMAT_VERSION, dtype=np.int64)})
+
+
+def load(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(case, expected) from a file written by `export`; ValueError if its format_version is not ours."""
+    from dove_ref.oracle import FORMAT_VERSION  # when called: dove_ref.oracle imports this module
+
+    arrays = load_npz(path)
+    if "format_version" not in arrays:
+        raise ValueError(f"{path}: no format_version; not a file written by dove_ref.oracle export")
+    version = int(arrays.pop("format_version"))
+    if version != FORMAT_VERSION:
+        raise ValueError(f"{path}: format_version {version}, this dove_ref reads {FORMAT_VERSION}; "
+                         "re-export it with this version")
+    expected = {k[len(EXPECTED_PREFIX):]: v for k, v in arrays.items() if k.startswith(EXPECTED_PREFIX)}
+    case = {k: v for k, v in arrays.items() if not k.startswith(EXPECTED_PREFIX)}
+    return case, expected
+
+
+# --- command line --------------------------------------------------------------------------------------
+def _widths(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(w) for w in text.split(",") if w.strip())
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 32,32, got {text!r}") from err
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m dove_ref.oracle export|check|verify|golden|keys` (see `--help`); returns the exit status."""
+    from dove_ref import oracle  # when called: dove_ref.oracle imports this module
+
+    parser = argparse.ArgumentParser(prog="python -m dove_ref.oracle", description=oracle.__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("export", help="write one random case with its expected outputs to an .npz")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out", required=True, help="output .npz path")
+    for name, default in (("n", 3), ("m", 2), ("M", 3), ("B", 4), ("T", 3), ("batch", 5)):
+        p.add_argument(f"--{name}", type=int, default=default, help=f"(default {default})")
+    p.add_argument("--hidden", type=_widths, default=(8,), help="hidden widths, comma-separated (default 8)")
+    p.add_argument("--activation", default="tanh", choices=sorted(ACTIVATIONS), help="(default tanh)")
+    p = sub.add_parser("check", help="compare outputs saved by another implementation with a case's expected")
+    p.add_argument("case", help="a file written by export")
+    p.add_argument("theirs", help="an .npz holding the output keys (eta, mu, ..., dJ/s0, ...)")
+    p.add_argument("--rtol", type=float, default=1e-10)
+    p.add_argument("--atol", type=float, default=0.0)
+    p = sub.add_parser("verify", help="recompute exported files with this dove_ref and compare")
+    p.add_argument("files", nargs="+")
+    p.add_argument("--rtol", type=float, default=1e-13)
+    p = sub.add_parser("golden", help="regenerate the golden files")
+    p.add_argument("directory", nargs="?", default="tests/golden")
+    sub.add_parser("keys", help="print the case and output keys as markdown tables")
+    args = parser.parse_args(argv)
+
+    if args.command == "export":
+        case = oracle.random_case(args.seed, n=args.n, m=args.m, M=args.M, B=args.B, T=args.T, hidden=args.hidden,
+                                  activation=args.activation, batch=args.batch)
+        export(args.out, case)
+        print(f"wrote {args.out}: {len(case)} case keys, {len(oracle.output_keys(case))} expected outputs, "
+              f"format_version {oracle.FORMAT_VERSION}")
+        return 0
+    if args.command == "check":
+        try:
+            _, expected = load(args.case)
+            theirs = load_npz(args.theirs)
+        except (OSError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        try:
+            compare(expected, theirs, rtol=args.rtol, atol=args.atol)
+        except AssertionError as err:
+            print(f"{args.theirs} does not match {args.case}:\n{err}")
+            return 1
+        worst = max(discrepancies(expected, theirs).values(), key=lambda r: r.max_rel)
+        print(f"OK: all {len(expected)} keys match (worst: {worst.key}, max rel err {worst.max_rel:.2e})")
+        return 0
+    if args.command == "verify":
+        status = 0
+        for path in args.files:
+            try:
+                case, expected = load(path)
+            except (OSError, ValueError) as err:
+                print(f"error: {err}", file=sys.stderr)
+                status = 2
+                continue
+            try:
+                compare(expected, oracle.evaluate(case), rtol=args.rtol)
+                print(f"OK: {path}")
+            except AssertionError as err:
+                print(f"FAIL: {path}\n{err}")
+                status = 1
+        return status
+    if args.command == "golden":
+        for path in oracle.write_golden(args.directory):
+            print(f"wrote {path} ({path.stat().st_size} bytes)")
+        return 0
+    print(f"Case keys\n\n{oracle.key_table(oracle.CASE_KEYS)}\n\nOutput keys\n\n{oracle.key_table(oracle.OUTPUT_KEYS)}")
+    return 0
