@@ -26,8 +26,8 @@ from dove_ref.ensemble import fit_model
 from dove_ref.memory import Memory, initial_states
 from dove_ref.mlp import Params, forward, trainable_keys
 from dove_ref.networks import init_model, init_policy, init_value
-from dove_ref.rollout import ucb_rollout, ucb_rollout_backward
-from dove_ref.value import value_loss
+from dove_ref.rollout import ucb_returns, ucb_rollout, ucb_rollout_backward
+from dove_ref.value import rescale_value_output, value_loss
 
 Progress = Callable[[str, int, int], None]
 """on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
@@ -48,9 +48,10 @@ def policy_value_step(
     out, cache = ucb_rollout(policy, model, value, s0, **kw)
     J = check_loss(out.J, "policy objective J (eq. 5)", "in a policy step")
     grads, _ = ucb_rollout_backward(policy, model, value, out, cache)
+    del cache  # T steps of activations, no longer needed
     ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J
     policy, policy_opt = adam_step(policy, ascent, policy_opt, lr=cfg.policy_lr, **adam)
-    target = ucb_rollout(policy, model, value, s0, **kw)[0].ucb
+    target = ucb_returns(policy, model, value, s0, **kw).ucb
     loss, v_grads = value_loss(value, s0, target)
     check_loss(loss, "value loss (eq. 6)", "in a value step")
     value, value_opt = adam_step(value, v_grads, value_opt, lr=cfg.value_lr, **adam)
@@ -92,8 +93,12 @@ class DOVE:
         return forward(self.policy, x)[0]
 
     # --- Algorithm 1, online phase --------------------------------------------------------------------
-    def collect(self, env, on_progress: Progress | None = None) -> dict[str, float]:
-        """Run one episode with the current policy and add its transitions to memory."""
+    def collect(self, env, on_progress: Progress | None = None, info_keys: tuple[str, ...] = ()) -> dict[str, float]:
+        """Run one episode with the current policy and add its transitions to memory.
+
+        Returns return, steps, goal_steps (steps with info["in_goal"]) and the episode mean of every
+        numeric info entry named in `info_keys` (as "mean_<key>").
+        """
         limit = self.config.N or getattr(getattr(env, "spec", None), "max_episode_steps", None)
         if limit is None:
             raise ValueError("the env has no max_episode_steps; set Config.N to bound an episode")
@@ -102,6 +107,7 @@ class DOVE:
         s = as_f64(obs, "observation from env.reset")
         states, actions, next_states, rewards = [], [], [], []
         goal_steps = 0
+        info_sums = dict.fromkeys(info_keys, 0.0)
         for t in range(limit):
             a = np.asarray(self.act(s), dtype=self.action_space.dtype)  # what the env is given
             obs, r, terminated, truncated, info = env.step(a)
@@ -111,13 +117,16 @@ class DOVE:
             next_states.append(s_next)
             rewards.append(as_f64(r, "reward from env.step"))
             goal_steps += bool(info.get("in_goal", False))
+            for key in info_keys:
+                info_sums[key] += float(info[key])
             s = s_next
             if on_progress is not None and (t + 1) % 50 == 0:
                 on_progress("collect", t + 1, limit)
             if terminated or truncated:
                 break
         self.memory = self.memory.add(states, actions, next_states, rewards)
-        return {"return": float(np.sum(rewards)), "steps": len(rewards), "goal_steps": goal_steps}
+        means = {f"mean_{key}": total / len(rewards) for key, total in info_sums.items()}
+        return {"return": float(np.sum(rewards)), "steps": len(rewards), "goal_steps": goal_steps, **means}
 
     # --- Algorithm 1, offline phase -------------------------------------------------------------------
     def train_model(self) -> float:
@@ -137,6 +146,11 @@ class DOVE:
         stats = np.empty((cfg.B, 3))
         for b in range(cfg.B):
             s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor)
+            if b == 0:  # V's output scale follows its targets (see value.rescale_value_output)
+                kw = {"T": cfg.T, "gamma": cfg.gamma, "beta": cfg.beta, "eps_sigma": cfg.eps_sigma}
+                target = ucb_returns(self.policy, self.model, self.value, s0, **kw).ucb
+                std = max(float(target.std()), cfg.value_std_floor)
+                self.value = rescale_value_output(self.value, float(target.mean()), std)
             (self.policy, self.value, self.policy_opt, self.value_opt), stats[b] = policy_value_step(
                 self.policy, self.value, self.model, self.policy_opt, self.value_opt, s0, cfg
             )
@@ -152,13 +166,18 @@ class DOVE:
         *,
         on_episode: Callable[[dict], None] | None = None,
         on_progress: Progress | None = None,
+        info_keys: tuple[str, ...] = (),
     ) -> list[dict]:
-        """Run Algorithm 1 for `episodes` (default Config.K) more episodes; one record per episode."""
+        """Run Algorithm 1 for `episodes` (default Config.K) more episodes; one record per episode.
+
+        A record holds episode (1-based), return, steps, goal_steps, mean_<key> for `info_keys`,
+        model_loss, J, sigma, value_loss and seconds; `on_episode(record)` is called after each.
+        """
         self._check_env(env)
         records = []
         for _ in range(self.config.K if episodes is None else episodes):
             start = time.perf_counter()
-            record = {"episode": self.episode + 1, **self.collect(env, on_progress)}
+            record = {"episode": self.episode + 1, **self.collect(env, on_progress, info_keys)}
             if on_progress is not None:
                 on_progress("model", 0, 1)
             record["model_loss"] = self.train_model()

@@ -70,8 +70,12 @@ def action_box(space: object) -> tuple[np.ndarray, np.ndarray]:
     return (high + low) / 2.0, (high - low) / 2.0
 
 
+UNBOUNDED = 1e6
+"""A Box half-range above this counts as unbounded: some envs write float32's max (3.4e38) for 'no bound'."""
+
+
 def observation_scale(space: object) -> np.ndarray:
-    """Per-dimension scale of an observation Box: half-range where finite, else 1. Shape (n,)."""
+    """Per-dimension scale of an observation Box: half-range where bounded, else 1. Shape (n,)."""
     box = box_space(space, "observation_space")
     half = (box.high.astype(np.float64) - box.low.astype(np.float64)) / 2.0
-    return np.where(np.isfinite(half) & (half > 0), half, 1.0)
+    return np.where(np.isfinite(half) & (half > 0) & (half <= UNBOUNDED), half, 1.0)

@@ -1,8 +1,9 @@
 """`Config`: every hyperparameter of DOVE in one frozen dataclass.
 
 Field names are the paper's symbols where it has one (M, T, beta, gamma, K, N, B). The paper's
-Appendix A is not public: every default below is ours, chosen on the sparse pendulum (see
-shared notes and README), and the docstring of each field says what it was chosen for.
+Appendix A is not public: every default below is ours, most taken from a throwaway prototype on the
+sparse pendulum (shared/notes/pendulum-prototype.md), the learning rates from a check on the dense
+Pendulum-v1; each field's docstring says where its value comes from.
 
 Note on B: in the paper, and here, `B` is Algorithm 1's number of batches (policy/value iterations)
 per episode. The number of initial states in one batch is `batch_size`; array shapes such as
@@ -17,15 +18,19 @@ from dataclasses import dataclass
 from dove_ref.mlp import ACTIVATIONS
 
 
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class Config:
     # --- Algorithm 1 -------------------------------------------------------------------------------
     K: int = 20
-    """Episodes (Algorithm 1, outer loop). Ours: enough for the sparse pendulum to swing up and hold."""
+    """Episodes (Algorithm 1, outer loop). Ours: 20, about the prototype's budget on the sparse pendulum."""
     N: int | None = None
     """Environment steps per episode (Algorithm 1); None runs until the env ends the episode."""
     B: int = 100
-    """Policy/value iterations per episode (Algorithm 1, 'for b <- 1 to B'). Ours; 50 was worse."""
+    """Policy/value iterations per episode (Algorithm 1, 'for b <- 1 to B'). Ours (prototype: 50 was worse)."""
     # --- Ensemble rollouts and the UCB objective, eqs. (2)-(5) ----------------------------------------
     M: int = 5
     """Ensemble size: particles {f_i, r_i}, eq. (3). The paper uses M = 5 (section 7)."""
@@ -67,8 +72,9 @@ class Config:
     """Hidden widths of the deterministic policy pi_theta."""
     policy_activation: str = "tanh"
     """Hidden activation of the policy (its output is tanh-squashed into the action box)."""
-    policy_lr: float = 1e-3
-    """Adam learning rate for max_theta eta_UCB, eq. (6)."""
+    policy_lr: float = 3e-3
+    """Adam learning rate for max_theta eta_UCB, eq. (6). Ours: on Pendulum-v1 with a model fitted to
+    8,000 random transitions, 500 iterations at 1e-3 left the return at -1511; at 3e-3, -178 after 400."""
     policy_init_scale: float = 1e-4
     """Scale of the policy's last-layer weights at init: the initial policy produces no visible motion
     (actions within 1e-3 of the box centre), as in the paper's pendulum (section 7.1)."""
@@ -76,12 +82,13 @@ class Config:
     """Hidden widths of the optimistic value function V_nu."""
     value_activation: str = "tanh"
     """Hidden activation of the value function."""
-    value_lr: float = 1e-3
-    """Adam learning rate for min_nu (eta_UCB - V_nu(s0))^2, eq. (6)."""
+    value_lr: float = 3e-3
+    """Adam learning rate for min_nu (eta_UCB - V_nu(s0))^2, eq. (6); at 1e-3 V lagged its targets."""
     value_init_scale: float = 1e-2
     """Scale of the value's last-layer weights at init (V starts near 0)."""
-    value_scale: float = 1.0
-    """Output scale of V: V = value_scale * network output, so large returns need no large weights."""
+    value_std_floor: float = 1.0
+    """V's output scaling is refitted every episode to the mean and std of the UCB targets (eq. 6), with
+    std >= value_std_floor, preserving V (value.rescale_value_output): values of any size learn alike."""
     # --- Adam (all networks) ---------------------------------------------------------------------------
     adam_beta1: float = 0.9
     """Adam's first-moment decay (PyTorch default)."""
@@ -97,16 +104,17 @@ class Config:
         positive_ints = ["K", "B", "M", "T", "batch_size", "model_steps", "model_batch_size"]
         for name in positive_ints:
             value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            if not _is_int(value) or value < 1:
                 raise ValueError(f"Config.{name}: expected an integer >= 1, got {value!r}")
-        if self.N is not None and (not isinstance(self.N, int) or self.N < 1):
+        if self.N is not None and (not _is_int(self.N) or self.N < 1):
             raise ValueError(f"Config.N: expected None or an integer >= 1, got {self.N!r}")
         if not 0.0 <= self.gamma < 1.0:
             raise ValueError(f"Config.gamma: expected a value in [0, 1), got {self.gamma!r}")
         if not self.beta >= 0.0:  # also rejects NaN
             raise ValueError(f"Config.beta: expected beta >= 0 (beta = 0 is greedy), got {self.beta!r}")
         positive = ["eps_sigma", "perturb_floor", "model_lr", "input_std_floor", "target_std_floor",
-                    "reward_std_floor", "policy_lr", "policy_init_scale", "value_lr", "value_init_scale", "value_scale",
+                    "reward_std_floor", "policy_lr", "policy_init_scale", "value_lr", "value_init_scale",
+                    "value_std_floor",
                     "adam_eps"]
         for name in positive:
             value = getattr(self, name)
@@ -119,14 +127,14 @@ class Config:
                 raise ValueError(f"Config.{name}: expected a value in [0, 1), got {getattr(self, name)!r}")
         for name in ("model_hidden", "policy_hidden", "value_hidden"):
             widths = getattr(self, name)
-            if not isinstance(widths, tuple) or not all(isinstance(w, int) and w >= 1 for w in widths):
+            if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
                 raise ValueError(f"Config.{name}: expected a tuple of integers >= 1, got {widths!r}")
         for name in ("model_activation", "policy_activation", "value_activation"):
             if getattr(self, name) not in ACTIVATIONS:
                 raise ValueError(
                     f"Config.{name}: expected one of {sorted(ACTIVATIONS)}, got {getattr(self, name)!r}"
                 )
-        if not isinstance(self.seed, int) or self.seed < 0:
+        if not _is_int(self.seed) or self.seed < 0:
             raise ValueError(f"Config.seed: expected an integer >= 0, got {self.seed!r}")
 
     def to_dict(self) -> dict:

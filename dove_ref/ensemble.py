@@ -20,7 +20,7 @@ import numpy as np
 from dove_ref.adam import AdamState, adam_step
 from dove_ref.checks import check_loss
 from dove_ref.memory import Memory
-from dove_ref.mlp import MLPCache, Params, backward, forward
+from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, param_backward, predict
 from dove_ref.normalizer import fit_normalizer
 
 
@@ -38,6 +38,13 @@ def model_step(model: Params, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray,
     return s + y[..., :n], y[..., n], ModelStepCache(cache, n)
 
 
+def model_predict(model: Params, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`model_step` without its cache (see `mlp.predict`): s_next (M, B, n), r (M, B)."""
+    y = predict(model, np.concatenate([s, a], axis=-1))
+    n = s.shape[-1]
+    return s + y[..., :n], y[..., n]
+
+
 def model_step_backward(
     model: Params, cache: ModelStepCache, ds_next: np.ndarray, dr: np.ndarray
 ) -> tuple[Params, np.ndarray, np.ndarray]:
@@ -45,6 +52,14 @@ def model_step_backward(
     dy = np.concatenate([ds_next, dr[..., None]], axis=-1)
     grads, dx = backward(model, cache.mlp, dy)
     return grads, ds_next + dx[..., : cache.n], dx[..., cache.n :]
+
+
+def model_step_input_backward(
+    model: Params, cache: ModelStepCache, ds_next: np.ndarray, dr: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`model_step_backward` without the model gradients (a rollout does not train the models): (ds, da)."""
+    dx = input_backward(model, cache.mlp, np.concatenate([ds_next, dr[..., None]], axis=-1))
+    return ds_next + dx[..., : cache.n], dx[..., cache.n :]
 
 
 def model_loss(
@@ -58,7 +73,7 @@ def model_loss(
     resid = (y - target) / out_std
     count = resid.shape[0] * resid.shape[1]
     loss = float(np.sum(resid * resid) / count)
-    grads, _ = backward(model, cache, 2.0 * resid / out_std / count)
+    grads = param_backward(model, cache, 2.0 * resid / out_std / count)
     return loss, grads
 
 

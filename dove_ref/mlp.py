@@ -13,6 +13,10 @@ An MLP is a record of arrays (a flat dict, so it saves as `.npz` and maps 1:1 on
 The policy uses g_out = tanh with out_mean, out_std = centre and half-range of the action box, so its
 actions lie in the box by construction; the models and the value function use the identity.
 A single network accepts x of shape (..., d_in); an ensemble takes x of shape (M, B, d_in).
+
+Speed (see "elementwise work" at the end): the matrix products are stacked `np.matmul` calls (BLAS);
+the bias, the activation and its derivative are applied in place, on cache-sized blocks. This gives
+the same bits as the whole-array expressions, which remain the definitions.
 """
 
 from __future__ import annotations
@@ -34,17 +38,62 @@ def _sigmoid(z: np.ndarray) -> np.ndarray:
         return 1.0 / (1.0 + np.exp(-z))
 
 
+def _sigmoid_into(z: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """`_sigmoid(z)` with the same arithmetic, written into `out` (which may be z)."""
+    with np.errstate(over="ignore"):
+        np.negative(z, out=out)
+        np.exp(out, out=out)
+        out += 1.0
+        return np.divide(1.0, out, out=out)
+
+
+Scratch = tuple[np.ndarray, np.ndarray]
+"""Two arrays shaped like a block, for the in-place derivatives' intermediate results."""
+
+
 class Activation(NamedTuple):
-    """An elementwise function and its derivative, written in terms of its input z and output y."""
+    """An elementwise function and its derivative, written in terms of its input z and output y.
+
+    f and df define the activation. The optional in-place versions do the same arithmetic, on the
+    blocks of `forward` and `backward` (see "elementwise work" below), without temporaries:
+    f_into(z, y, tmp) sets y = f(z) (y may be z); vjp_into(z, y, dh, tmp) sets dh *= df(z, y); tmp
+    is scratch.
+    """
 
     f: Callable[[np.ndarray], np.ndarray]
     df: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    f_into: Callable[[np.ndarray, np.ndarray, Scratch], None] | None = None
+    vjp_into: Callable[[np.ndarray, np.ndarray, np.ndarray, Scratch], None] | None = None
+
+
+def _tanh_into(z: np.ndarray, y: np.ndarray, tmp: Scratch) -> None:
+    np.tanh(z, out=y)
+
+
+def _tanh_vjp_into(z: np.ndarray, y: np.ndarray, dh: np.ndarray, tmp: Scratch) -> None:
+    d = np.multiply(y, y, out=tmp[0])
+    np.subtract(1.0, d, out=d)  # 1 - y y
+    dh *= d
+
+
+def _swish_into(z: np.ndarray, y: np.ndarray, tmp: Scratch) -> None:
+    np.multiply(z, _sigmoid_into(z, out=tmp[0]), out=y)  # z s(z)
+
+
+def _swish_vjp_into(z: np.ndarray, y: np.ndarray, dh: np.ndarray, tmp: Scratch) -> None:
+    s = _sigmoid_into(z, out=tmp[0])
+    d = np.subtract(1.0, s, out=tmp[1])
+    d *= y
+    d += s  # s + y (1 - s)
+    dh *= d
 
 
 ACTIVATIONS: dict[str, Activation] = {
-    "tanh": Activation(np.tanh, lambda z, y: 1.0 - y * y),
+    "tanh": Activation(np.tanh, lambda z, y: 1.0 - y * y, _tanh_into, _tanh_vjp_into),
     # swish / SiLU: y = z s(z), y' = s + y (1 - s)
-    "swish": Activation(lambda z: z * _sigmoid(z), lambda z, y: (s := _sigmoid(z)) + y * (1.0 - s)),
+    "swish": Activation(
+        lambda z: z * _sigmoid(z), lambda z, y: (s := _sigmoid(z)) + y * (1.0 - s), _swish_into, _swish_vjp_into
+    ),
     "softplus": Activation(lambda z: np.logaddexp(0.0, z), lambda z, y: _sigmoid(z)),
     "relu": Activation(lambda z: np.maximum(z, 0.0), lambda z, y: (z > 0.0).astype(np.float64)),
     "identity": Activation(lambda z: z, lambda z, y: np.ones_like(z)),
@@ -125,18 +174,30 @@ def _check_input(params: Params, x: np.ndarray) -> None:
 
 def forward(params: Params, x: np.ndarray) -> tuple[np.ndarray, MLPCache]:
     """y = out_mean + out_std * g_out(...), see the module docstring. x (..., d_in) -> y (..., d_out)."""
+    return _forward(params, x, keep_cache=True)
+
+
+def predict(params: Params, x: np.ndarray) -> np.ndarray:
+    """The y of `forward`, for an output that is not differentiated: no cache is kept, and each
+    layer's activation overwrites its pre-activation (one array per layer instead of two)."""
+    return _forward(params, x, keep_cache=False)[0]
+
+
+def _forward(params: Params, x: np.ndarray, *, keep_cache: bool) -> tuple[np.ndarray, MLPCache | None]:
     _check_input(params, x)
     hidden_name, output_name = activation_names(params)
     k = n_layers(params) - 1
     h = normalize_forward(x, params["in_mean"], params["in_std"])
     inputs, pre = [], []
     for i in range(k + 1):
-        inputs.append(h)
-        z = h @ params[f"W{i}"] + params[f"b{i}"]
-        pre.append(z)
-        h = ACTIVATIONS[output_name if i == k else hidden_name].f(z)
+        z = np.matmul(h, params[f"W{i}"])  # + b: added block by block, with the activation
+        if keep_cache:
+            inputs.append(h)
+            pre.append(z)
+        act = ACTIVATIONS[output_name if i == k else hidden_name]
+        h = _bias_activation(z, params[f"b{i}"], act, in_place=not keep_cache)
     y = params["out_mean"] + params["out_std"] * h
-    return y, MLPCache(inputs=tuple(inputs), pre=tuple(pre), out=h)
+    return y, MLPCache(inputs=tuple(inputs), pre=tuple(pre), out=h) if keep_cache else None
 
 
 def _weight_grad(x: np.ndarray, dz: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -153,6 +214,22 @@ def _bias_grad(dz: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def backward(params: Params, cache: MLPCache, dy: np.ndarray) -> tuple[Params, np.ndarray]:
     """Vector-Jacobian product: dy (..., d_out) -> ({'W0': dW0, 'b0': db0, ...}, dx (..., d_in))."""
+    return _backward(params, cache, dy, param_grads=True, input_grad=True)
+
+
+def param_backward(params: Params, cache: MLPCache, dy: np.ndarray) -> Params:
+    """The parameter gradients of `backward` alone, for a loss (its dx is not computed)."""
+    return _backward(params, cache, dy, param_grads=True, input_grad=False)[0]
+
+
+def input_backward(params: Params, cache: MLPCache, dy: np.ndarray) -> np.ndarray:
+    """The dx (..., d_in) of `backward` alone, for a network that is not being trained."""
+    return _backward(params, cache, dy, param_grads=False, input_grad=True)[1]
+
+
+def _backward(
+    params: Params, cache: MLPCache, dy: np.ndarray, *, param_grads: bool, input_grad: bool
+) -> tuple[Params, np.ndarray | None]:
     hidden_name, output_name = activation_names(params)
     k = n_layers(params) - 1
     grads: Params = {}
@@ -160,10 +237,79 @@ def backward(params: Params, cache: MLPCache, dy: np.ndarray) -> tuple[Params, n
     for i in range(k, -1, -1):
         act = ACTIVATIONS[output_name if i == k else hidden_name]
         y_i = cache.out if i == k else cache.inputs[i + 1]
-        dz = dh * act.df(cache.pre[i], y_i)
+        dz = _activation_vjp(cache.pre[i], y_i, dh, act)  # in place: dh is this function's own array
         W = params[f"W{i}"]
-        grads[f"W{i}"] = _weight_grad(cache.inputs[i], dz, W)
-        grads[f"b{i}"] = _bias_grad(dz, params[f"b{i}"])
-        dh = dz @ np.swapaxes(W, -1, -2)
-    dx = normalize_backward(dh, params["in_std"])
-    return {key: grads[key] for key in trainable_keys(params)}, dx
+        if param_grads:
+            grads[f"W{i}"] = _weight_grad(cache.inputs[i], dz, W)
+            grads[f"b{i}"] = _bias_grad(dz, params[f"b{i}"])
+        if i > 0 or input_grad:
+            dh = dz @ np.swapaxes(W, -1, -2)
+    dx = normalize_backward(dh, params["in_std"]) if input_grad else None
+    return {key: grads[key] for key in trainable_keys(params)} if param_grads else {}, dx
+
+
+# --- elementwise work: in place, block by block ---------------------------------------------------------
+#
+# An activation and its derivative are chains of 1-7 ufuncs. On a whole (M, B, H) array, each ufunc
+# streams the array through memory and allocates a temporary as large (and fresh memory is slow to
+# fault in). On row blocks of at most BLOCK_ELEMENTS numbers, in place with one scratch buffer per
+# call, the chain runs in the L2 cache. Every element goes through the same operations whatever the
+# blocking, so the results are bit-for-bit those of the whole-array expressions f(z) and dh * df(z, y).
+# (Sharing the blocks among Python threads was measured and gave nothing on 2 cores: BLAS's own idle
+# threads spin on the second core between matrix products.)
+
+BLOCK_ELEMENTS = 2**15
+"""Elements per block (256 KiB of float64): a block and its scratch fit in L2."""
+
+BlockFn = Callable[[int, slice, Scratch], None]
+"""block(l, rows, tmp): the work on rows `rows` of slice l of an (L, R, d) view, tmp being scratch."""
+
+
+def _as_lrd(a: np.ndarray, L: int) -> np.ndarray:
+    """A C-contiguous (..., d) array viewed as (L, R, d)."""
+    return a.reshape(L, -1, a.shape[-1])
+
+
+def _bias_activation(z: np.ndarray, b: np.ndarray, act: Activation, *, in_place: bool) -> np.ndarray:
+    """z += b in place (so that z = x @ W + b), and return y = g(z), written over z if `in_place`.
+    z is C-contiguous."""
+    L = b.shape[0] if b.ndim == 3 else 1  # ensemble: one bias (1, d) per member
+    y = z if in_place else np.empty_like(z)
+    z3, b3, y3 = _as_lrd(z, L), b.reshape(L, 1, -1), _as_lrd(y, L)
+
+    def block(l: int, rows: slice, tmp: Scratch) -> None:
+        zb, yb = z3[l, rows], y3[l, rows]
+        zb += b3[l]
+        if act.f_into is not None:
+            act.f_into(zb, yb, tmp)
+        else:
+            yb[...] = act.f(zb)
+
+    _for_blocks(block, z3.shape)
+    return y
+
+
+def _activation_vjp(z: np.ndarray, y: np.ndarray, dh: np.ndarray, act: Activation) -> np.ndarray:
+    """dh *= g'(z) in place (so that dh = dz = dh * df(z, y)), and return it. dh is C-contiguous."""
+    z3, y3, dh3 = _as_lrd(z, 1), _as_lrd(y, 1), _as_lrd(dh, 1)
+
+    def block(l: int, rows: slice, tmp: Scratch) -> None:
+        zb, yb, db = z3[l, rows], y3[l, rows], dh3[l, rows]
+        if act.vjp_into is not None:
+            act.vjp_into(zb, yb, db, tmp)
+        else:
+            db *= act.df(zb, yb)
+
+    _for_blocks(block, dh3.shape)
+    return dh
+
+
+def _for_blocks(block: BlockFn, shape: tuple[int, int, int]) -> None:
+    """block(l, rows, tmp) on row blocks covering an (L, R, d) array, each of at most BLOCK_ELEMENTS."""
+    L, R, d = shape
+    rows = max(1, min(R, BLOCK_ELEMENTS // d))
+    scratch = np.empty((2, rows, d))  # this call's own: nothing is shared between calls
+    for l in range(L):
+        for r in range(0, R, rows):
+            n = min(rows, R - r)
+            block(l, slice(r, r + n), (scratch[0, :n], scratch[1, :n]))

@@ -40,12 +40,11 @@ def init_policy(
 
 
 def init_value(rng: np.random.Generator, obs_scale: np.ndarray, cfg: Config) -> Params:
-    """V(s) = value_scale * network(s / obs_scale), starting near 0."""
+    """V(s) = network(s / obs_scale), starting near 0 (its output scaling is refitted every episode)."""
     return init_mlp(
         rng,
         (obs_scale.shape[0], *cfg.value_hidden, 1),
         hidden_activation=cfg.value_activation,
         last_layer_scale=cfg.value_init_scale,
         in_std=obs_scale,
-        out_std=np.array([cfg.value_scale]),
     )

@@ -19,8 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dove_ref.ensemble import ModelStepCache, model_step, model_step_backward
-from dove_ref.mlp import MLPCache, Params, backward, forward
+from dove_ref.ensemble import ModelStepCache, model_predict, model_step, model_step_input_backward
+from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, predict
 
 
 class Rollout(NamedTuple):
@@ -73,20 +73,46 @@ def ucb_rollout(
     eps_sigma: float,
 ) -> tuple[Rollout, RolloutCache]:
     """Eqs. (2)-(5) for a batch of initial states s0 (B, n), on all M particles of `model`."""
+    return _rollout(policy, model, value, s0, T, gamma, beta, eps_sigma, keep_cache=True)
+
+
+def ucb_returns(
+    policy: Params,
+    model: Params,
+    value: Params,
+    s0: np.ndarray,
+    *,
+    T: int,
+    gamma: float,
+    beta: float,
+    eps_sigma: float,
+) -> Rollout:
+    """`ucb_rollout`'s numbers without its cache, for a rollout that is not differentiated (the value
+    step's target): in the memory of one step instead of T steps (see `mlp.predict`)."""
+    return _rollout(policy, model, value, s0, T, gamma, beta, eps_sigma, keep_cache=False)[0]
+
+
+def _rollout(
+    policy: Params, model: Params, value: Params, s0: np.ndarray, T: int, gamma: float, beta: float,
+    eps_sigma: float, *, keep_cache: bool,
+) -> tuple[Rollout, RolloutCache | None]:
     M = model["W0"].shape[0]
     s = np.broadcast_to(s0, (M, *s0.shape))
     eta = np.zeros(s.shape[:2])
     policy_caches, model_caches = [], []
     for t in range(T):
-        a, p_cache = forward(policy, s)
-        s, r, m_cache = model_step(model, s, a)
+        if keep_cache:
+            a, p_cache = forward(policy, s)
+            s, r, m_cache = model_step(model, s, a)
+            policy_caches.append(p_cache)
+            model_caches.append(m_cache)
+        else:
+            s, r = model_predict(model, s, predict(policy, s))
         eta = eta + gamma**t * r
-        policy_caches.append(p_cache)
-        model_caches.append(m_cache)
-    v, v_cache = forward(value, s)
+    v, v_cache = forward(value, s) if keep_cache else (predict(value, s), None)
     eta = eta + gamma**T * v[..., 0]
     mu, sigma, ucb = ucb_forward(eta, beta, eps_sigma)
-    cache = RolloutCache(tuple(policy_caches), tuple(model_caches), v_cache, gamma, beta)
+    cache = RolloutCache(tuple(policy_caches), tuple(model_caches), v_cache, gamma, beta) if keep_cache else None
     return Rollout(eta, mu, sigma, ucb, float(ucb.mean())), cache
 
 
@@ -106,10 +132,11 @@ def ucb_rollout_backward(
     if d_ucb is None:
         d_ucb = np.full(out.ucb.shape, 1.0 / out.ucb.shape[0])
     d_eta = ucb_backward(out.eta, out.mu, out.sigma, cache.beta, d_ucb)
-    _, ds = backward(value, cache.value, (cache.gamma**T * d_eta)[..., None])
+    # the models and V are not trained by J: only their input gradients are computed
+    ds = input_backward(value, cache.value, (cache.gamma**T * d_eta)[..., None])
     grads = {key: 0.0 for key in policy if key[0] in "Wb" and key[1:].isdigit()}
     for t in range(T - 1, -1, -1):
-        _, ds, da = model_step_backward(model, cache.model[t], ds, cache.gamma**t * d_eta)
+        ds, da = model_step_input_backward(model, cache.model[t], ds, cache.gamma**t * d_eta)
         p_grads, ds_policy = backward(policy, cache.policy[t], da)
         ds = ds + ds_policy
         grads = {key: grads[key] + p_grads[key] for key in grads}

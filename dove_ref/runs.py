@@ -48,6 +48,8 @@ class Task:
     env_kwargs: tuple[tuple[str, object], ...] = ()
     plane: Plane | None = None
     """A 2-d state plane for the Figure 1 maps, or None."""
+    info_keys: tuple[str, ...] = ()
+    """Numeric `info` entries whose episode mean goes into each record (as mean_<key>)."""
 
     def make_env(self):
         import dove_envs  # noqa: F401  (registers the dove_envs/* ids)
@@ -155,7 +157,8 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
 
     remaining = cfg.K - agent.episode
     if remaining > 0:
-        agent.train(env, remaining, on_episode=on_episode, on_progress=None if quiet else _progress)
+        agent.train(env, remaining, on_episode=on_episode, on_progress=None if quiet else _progress,
+                    info_keys=task.info_keys)
     summary = summarize(task, variant, cfg, records, time.perf_counter() - start)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if plot:

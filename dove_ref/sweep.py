@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -57,7 +58,9 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
         # one BLAS thread per process when processes share the cores (set before the workers import numpy)
         for name in THREAD_VARS:
             os.environ.setdefault(name, "1")
-        with ProcessPoolExecutor(max_workers=min(workers, len(args))) as pool:
+        # spawned, not forked: a forked worker keeps the parent's BLAS threads, whatever the variables say
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context) as pool:
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 print(f"# done {v} seed {s}: first_reward_episode={summary['first_reward_episode']} "
                       f"final_return={summary['returns'][-1]:.4g}", flush=True)

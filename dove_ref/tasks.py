@@ -45,6 +45,7 @@ TASKS: dict[str, Task] = {
         env_id="dove_envs/Hopper-v0",
         config=Config(K=30, T=15, B=100, batch_size=256, model_hidden=(200, 200), policy_hidden=(200, 200),
                       value_hidden=(200, 200), model_steps=500),
+        info_keys=("x_velocity", "healthy"),
     ),
     "reacher_mujoco": Task(name="reacher_mujoco", env_id="Reacher-v5", config=Config(K=100, T=10)),
     "hopper_mujoco": Task(name="hopper_mujoco", env_id="Hopper-v5", config=Config(K=100, T=15)),

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dove_ref.mlp import Params, backward, forward
+from dove_ref.mlp import Params, activation_names, forward, n_layers, param_backward
 
 
 def value_loss(value: Params, s0: np.ndarray, target: np.ndarray) -> tuple[float, Params]:
@@ -21,5 +21,27 @@ def value_loss(value: Params, s0: np.ndarray, target: np.ndarray) -> tuple[float
     v, cache = forward(value, s0)
     resid = v[:, 0] - target
     B = s0.shape[0]
-    grads, _ = backward(value, cache, (2.0 * resid / B)[:, None])
+    grads = param_backward(value, cache, (2.0 * resid / B)[:, None])
     return float(np.mean(resid * resid)), grads
+
+
+def rescale_value_output(value: Params, mean: float, std: float) -> Params:
+    """V with output scaling out_mean = mean, out_std = std (1-vectors), and the same function.
+
+    V = out_mean + out_std * (h @ Wk + bk); the last layer absorbs the change of scaling:
+    Wk' = Wk * s / std,  bk' = (bk * s + m - mean) / std,  with m, s the previous out_mean, out_std.
+    """
+    if not (np.isfinite(mean) and np.isfinite(std) and std > 0.0):
+        raise ValueError(f"rescale_value_output: expected a finite mean and a finite std > 0, got {mean}, {std}")
+    if activation_names(value)[1] != "identity":
+        raise ValueError("rescale_value_output: expected a value network with an identity output")
+    k = n_layers(value) - 1
+    m, s = value["out_mean"], value["out_std"]
+    new_mean, new_std = np.full_like(m, mean), np.full_like(s, std)
+    return {
+        **value,
+        f"W{k}": value[f"W{k}"] * (s / new_std),
+        f"b{k}": (value[f"b{k}"] * s + (m - new_mean)) / new_std,
+        "out_mean": new_mean,
+        "out_std": new_std,
+    }

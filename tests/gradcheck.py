@@ -115,6 +115,11 @@ def directional_check(
     return abs(analytic - numeric) / max(abs(analytic), abs(numeric), 1e-300)
 
 
+def fd_scale_floor(dy: np.ndarray | float, values: np.ndarray | float) -> float:
+    """FD_RESOLUTION * sum |dy| |f|: the `assert_grad_close` scale floor for a VJP of sum(f * dy)."""
+    return FD_RESOLUTION * float(np.sum(np.abs(dy) * np.abs(values)))
+
+
 def assert_grad_close(
     analytic: np.ndarray, numeric: np.ndarray, what: str, rtol: float = RTOL, scale_floor: float = 0.0
 ) -> None:

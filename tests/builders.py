@@ -1,0 +1,95 @@
+"""Random networks and hypothesis strategies shared by the gradient and rollout tests.
+
+Every network gets random, non-trivial normalisers (in_mean, in_std, out_mean, out_std) and random
+biases, so that a forgotten normalisation or bias term in forward or backward changes the numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import strategies as st
+
+from dove_ref.mlp import ACTIVATIONS, MLPCache, Params, init_mlp
+
+HIDDEN_ACTIVATIONS = sorted(ACTIVATIONS)
+OUTPUT_ACTIVATIONS = ["identity", "tanh"]
+seeds = st.integers(0, 2**32 - 1)
+dims = st.integers(1, 4)
+hidden_sizes = st.lists(st.integers(1, 8), min_size=1, max_size=2).map(tuple)
+
+
+def random_mlp(
+    rng: np.random.Generator,
+    sizes: tuple[int, ...],
+    hidden_activation: str,
+    output_activation: str = "identity",
+    members: int | None = None,
+) -> Params:
+    """An MLP with random weights N(0, 1/fan_in), biases N(0, 1/4) and normalisers (stds in [0.5, 2]).
+
+    The weights are variance-preserving (init_mlp's U(-1/sqrt(d), 1/sqrt(d)) shrinks the signal by
+    sqrt(3) per layer): through a T-step rollout of policy and model, smaller weights make gradients
+    tiny next to the values, and central differences then measure mostly rounding."""
+    d_in, d_out = sizes[0], sizes[-1]
+    params = init_mlp(
+        rng,
+        sizes,
+        hidden_activation=hidden_activation,
+        output_activation=output_activation,
+        members=members,
+        in_mean=rng.standard_normal(d_in),
+        in_std=rng.uniform(0.5, 2.0, d_in),
+        out_mean=rng.standard_normal(d_out),
+        out_std=rng.uniform(0.5, 2.0, d_out),
+    )
+    for i in range(len(sizes) - 1):
+        params[f"W{i}"] = rng.standard_normal(params[f"W{i}"].shape) / np.sqrt(sizes[i])
+        params[f"b{i}"] = 0.5 * rng.standard_normal(params[f"b{i}"].shape)
+    return params
+
+
+def random_networks(
+    rng: np.random.Generator,
+    n: int,
+    m: int,
+    M: int,
+    hidden: tuple[int, ...],
+    activations: tuple[str, str, str],
+    member_spread: float | None = None,
+) -> tuple[Params, Params, Params]:
+    """(policy, model, value) for rollouts: policy n -> m (tanh output), model M particles n + m -> n + 1,
+    value n -> 1. `member_spread=p` gives every particle member 0's weights plus p * N(0, 1) noise
+    (p = 0: identical particles, zero ensemble spread); None: independent particles."""
+    policy_act, model_act, value_act = activations
+    policy = random_mlp(rng, (n, *hidden, m), policy_act, "tanh")
+    model = random_mlp(rng, (n + m, *hidden, n + 1), model_act, members=M)
+    if member_spread is not None:
+        for key in (k for k in model if k[0] in "Wb" and k[1:].isdigit()):
+            base = np.broadcast_to(model[key][:1], model[key].shape)
+            model[key] = base + member_spread * rng.standard_normal(base.shape)
+    value = random_mlp(rng, (n, *hidden, 1), value_act)
+    return policy, model, value
+
+
+def relu_signs(pairs: list[tuple[MLPCache, str]]) -> np.ndarray:
+    """Signs (z > 0) of every hidden pre-activation of the (cache, hidden activation) pairs that use relu."""
+    parts = [(z > 0.0).ravel() for cache, act in pairs if act == "relu" for z in cache.pre[:-1]]
+    return np.concatenate(parts) if parts else np.zeros(0, bool)
+
+
+class KinkWatch:
+    """Detects a finite-difference stencil that crosses a relu kink.
+
+    relu is piecewise linear: central differences are exact inside one linear piece and meaningless
+    across a kink. Instead of a margin on |z| (too many pre-activations in a rollout, and a perturbation
+    of a policy weight moves them by amounts that are hard to bound), every evaluation made by the finite
+    differences reports its relu sign pattern; an example whose stencil changed any sign is rejected.
+    """
+
+    def __init__(self, pairs: list[tuple[MLPCache, str]]):
+        self.base = relu_signs(pairs)
+        self.crossed = False
+
+    def see(self, pairs: list[tuple[MLPCache, str]]) -> None:
+        if not np.array_equal(relu_signs(pairs), self.base):
+            self.crossed = True

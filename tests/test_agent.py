@@ -1,0 +1,277 @@
+"""`DOVE`: reproducibility, the motionless initial policy, bad input, and runs that diverge."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from dove_ref import DOVE, Config, DivergenceError
+from dove_ref.agent import policy_value_step
+from dove_ref.memory import initial_states
+
+TINY = Config(
+    K=2, N=25, B=3, M=3, T=3, batch_size=8, model_steps=5, model_batch_size=16,
+    model_hidden=(8, 8), policy_hidden=(8,), value_hidden=(8,),
+)
+HOPPER_OBS = spaces.Box(-np.inf, np.inf, (11,), np.float64)  # like MuJoCo Hopper: unbounded 11-d observations
+HOPPER_ACT = spaces.Box(-1.0, 1.0, (3,), np.float32)
+OFF_CENTRE_ACT = spaces.Box(np.array([0.0, 2.0]), np.array([1.0, 6.0]), dtype=np.float64)  # centre [0.5, 4]
+HALF_INFINITE_ACT = spaces.Box(np.array([-1.0, 0.0]), np.array([1.0, np.inf]), dtype=np.float64)
+
+
+def pendulum() -> gym.Env:
+    return gym.make("Pendulum-v1")
+
+
+class RewardOverride(gym.Wrapper):
+    """Pendulum with every reward replaced by a constant (1e308, NaN, ...)."""
+
+    def __init__(self, env: gym.Env, reward: float):
+        super().__init__(env)
+        self.reward = reward
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        return obs, self.reward, terminated, truncated, info
+
+
+class Drift(gym.Env):
+    """A 2-d point pushed by a 1-d action, no time limit of its own (no spec, no max_episode_steps)."""
+
+    observation_space = spaces.Box(-10.0, 10.0, (2,), np.float64)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float64)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.s = self.np_random.uniform(-1, 1, 2)
+        return self.s.copy(), {}
+
+    def step(self, action):
+        self.s = np.clip(self.s + 0.1 * np.array([action[0], -self.s[0]]), -10, 10)
+        return self.s.copy(), float(-self.s @ self.s), False, False, {}
+
+
+def trained(seed: int) -> tuple[DOVE, list[dict]]:
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, seed=seed))
+    return agent, agent.train(env)
+
+
+def state_arrays(agent: DOVE) -> dict[str, np.ndarray]:
+    """Every array of the agent's state: the three networks, their Adam moments, and the memory."""
+    out = {}
+    for net, params in agent.networks().items():
+        out.update({f"{net}.{k}": v for k, v in params.items()})
+    for net, opt in agent.optimisers().items():
+        out.update({f"{net}.adam.m.{k}": v for k, v in opt.m.items()})
+        out.update({f"{net}.adam.v.{k}": v for k, v in opt.v.items()})
+        out[f"{net}.adam.step"] = np.array(opt.step)
+    out.update({f"memory.{f}": getattr(agent.memory, f) for f in agent.memory._fields})
+    return out
+
+
+# --- reproducibility -----------------------------------------------------------------------------------------
+
+
+def test_same_seed_gives_bit_identical_parameters_and_memory():
+    (a, rec_a), (b, rec_b) = trained(3), trained(3)
+    assert a.episode == b.episode == 2 and len(a.memory) == 2 * TINY.N
+    arrays_a, arrays_b = state_arrays(a), state_arrays(b)
+    assert arrays_a.keys() == arrays_b.keys()
+    for key in arrays_a:
+        assert np.array_equal(arrays_a[key], arrays_b[key]), key
+    for ra, rb in zip(rec_a, rec_b):
+        assert {k: v for k, v in ra.items() if k != "seconds"} == {k: v for k, v in rb.items() if k != "seconds"}
+
+
+def test_different_seed_gives_different_parameters():
+    (a, _), (b, _) = trained(3), trained(4)
+    arrays_a, arrays_b = state_arrays(a), state_arrays(b)
+    for key in ("policy.W0", "value.W0", "model.W0", "model.W1", "memory.s", "memory.a"):
+        assert not np.array_equal(arrays_a[key], arrays_b[key]), key
+
+
+def test_training_changes_every_network():
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, TINY)
+    before = {k: v.copy() for k, v in state_arrays(agent).items()}
+    agent.train(env, episodes=1)
+    for key in ("policy.W0", "policy.W1", "value.W0", "model.W0", "model.W2"):
+        assert not np.array_equal(before[key], state_arrays(agent)[key]), key
+
+
+# --- the initial policy -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("obs_space", "act_space"),
+    [
+        (pendulum().observation_space, pendulum().action_space),
+        (HOPPER_OBS, HOPPER_ACT),
+        (spaces.Box(-5.0, 5.0, (4,), np.float32), OFF_CENTRE_ACT),
+    ],
+)
+def test_initial_policy_produces_no_visible_motion(obs_space, act_space):
+    agent = DOVE(obs_space, act_space, Config())
+    rng = np.random.default_rng(0)
+    n = obs_space.shape[0]
+    low = np.where(np.isfinite(obs_space.low), obs_space.low, -100.0)
+    high = np.where(np.isfinite(obs_space.high), obs_space.high, 100.0)
+    obs = rng.uniform(low, high, (2000, n))
+    obs[:500] = rng.standard_normal((500, n))  # near the origin as well as over the whole box
+    centre = (act_space.high.astype(np.float64) + act_space.low.astype(np.float64)) / 2.0
+    actions = agent.act(obs)
+    assert actions.shape == (2000, act_space.shape[0]) and actions.dtype == np.float64
+    assert np.abs(actions - centre).max() <= 1e-3
+    for x in obs[:50]:  # one observation at a time, too
+        a = agent.act(x)
+        assert a.shape == act_space.shape and np.abs(a - centre).max() <= 1e-3
+
+
+def test_act_is_deterministic():
+    env = pendulum()
+    agent, _ = trained(0)
+    obs = np.random.default_rng(1).uniform(env.observation_space.low, env.observation_space.high, (20, 3))
+    for x in obs:
+        assert np.array_equal(agent.act(x), agent.act(x))
+    assert np.array_equal(agent.act(obs), agent.act(obs))
+    other = DOVE(env.observation_space, env.action_space, Config(seed=5))
+    assert np.array_equal(other.act(obs[0]), DOVE(env.observation_space, env.action_space, Config(seed=5)).act(obs[0]))
+
+
+# --- bad input --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("obs_space", "act_space", "match"),
+    [
+        (spaces.Discrete(3), HOPPER_ACT, r"observation_space: DOVE needs a gymnasium.spaces.Box, got Discrete"),
+        (HOPPER_OBS, spaces.Discrete(2), r"action_space: DOVE needs a gymnasium.spaces.Box, got Discrete"),
+        (HOPPER_OBS, spaces.MultiBinary(3), r"action_space: DOVE needs a gymnasium.spaces.Box"),
+        ("not a space", HOPPER_ACT, r"observation_space: DOVE needs a gymnasium.spaces.Box, got str"),
+        (spaces.Box(-1.0, 1.0, (2, 2)), HOPPER_ACT, r"observation_space: expected a 1-d Box, got shape \(2, 2\)"),
+        (HOPPER_OBS, spaces.Box(-np.inf, np.inf, (3,)), r"action_space: expected finite bounds"),
+        (HOPPER_OBS, HALF_INFINITE_ACT, r"action_space: expected finite"),
+        (HOPPER_OBS, spaces.Box(0.0, 0.0, (1,)), r"action_space: expected finite bounds with high > low"),
+    ],
+)
+def test_non_box_or_unbounded_spaces_are_rejected(obs_space, act_space, match):
+    with pytest.raises(ValueError, match=match):
+        DOVE(obs_space, act_space, TINY)
+
+
+@pytest.mark.parametrize(
+    ("obs", "match"),
+    [
+        (np.zeros(4), r"observation: expected shape \(3,\) or \(B, 3\), got \(4,\)"),
+        (np.zeros((5, 2)), r"observation: expected shape \(3,\) or \(B, 3\), got \(5, 2\)"),
+        (np.zeros((2, 5, 3)), r"observation: expected shape \(3,\) or \(B, 3\), got \(2, 5, 3\)"),
+        (np.zeros(()), r"observation: expected shape \(3,\) or \(B, 3\), got \(\)"),
+        (np.array([0.0, np.nan, 1.0]), r"observation: expected finite values, found 1 NaN/inf"),
+        (np.array([[0.0, 1.0, np.inf]]), r"observation: expected finite values"),
+        ("abc", r"observation: expected a numeric array"),
+    ],
+)
+def test_act_rejects_bad_observations(obs, match):
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, TINY)
+    with pytest.raises(ValueError, match=match):
+        agent.act(obs)
+
+
+def test_train_rejects_an_env_whose_spaces_differ_from_the_agents():
+    agent = DOVE(HOPPER_OBS, spaces.Box(-2.0, 2.0, (1,), np.float32), TINY)
+    with pytest.raises(ValueError, match=r"env observation_space: expected shape \(11,\) \(the agent's\), got \(3,\)"):
+        agent.train(pendulum(), episodes=1)
+    agent = DOVE(pendulum().observation_space, HOPPER_ACT, TINY)
+    with pytest.raises(ValueError, match=r"env action_space: expected shape \(3,\) \(the agent's\), got \(1,\)"):
+        agent.train(pendulum(), episodes=1)
+    assert agent.episode == 0 and len(agent.memory) == 0
+
+
+def test_an_env_without_an_episode_limit_needs_config_n():
+    env = Drift()
+    agent = DOVE(env.observation_space, env.action_space, TINY)
+    records = agent.train(env, episodes=1)  # TINY.N = 25 bounds the episode
+    assert records[0]["steps"] == 25
+    agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, N=None))
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        agent.train(env, episodes=1)
+
+
+def test_nan_rewards_from_the_env_are_rejected_before_training():
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, TINY)
+    before = {k: v.copy() for k, v in state_arrays(agent).items()}
+    with pytest.raises(ValueError, match=r"reward from env.step: expected finite values, found 1 NaN/inf"):
+        agent.train(RewardOverride(pendulum(), np.nan), episodes=1)
+    assert len(agent.memory) == 0 and agent.episode == 0
+    for key, value in state_arrays(agent).items():
+        assert np.array_equal(value, before[key]), key
+
+
+def test_nan_observations_from_the_env_are_rejected():
+    class NaNObs(gym.Wrapper):
+        def step(self, action):
+            obs, r, te, tr, info = self.env.step(action)
+            return np.full_like(obs, np.nan), r, te, tr, info
+
+    agent = DOVE(pendulum().observation_space, pendulum().action_space, TINY)
+    with pytest.raises(ValueError, match=r"observation from env.step: expected finite values"):
+        agent.train(NaNObs(pendulum()), episodes=1)
+    assert len(agent.memory) == 0
+
+
+def test_float32_max_observation_bounds_do_not_blow_up_the_initial_conditions():
+    """Many gymnasium envs write an unbounded dimension as +-np.finfo(np.float32).max (CartPole's
+    velocities, for one). Such a bound must count as unbounded: with it taken as a finite half-range of
+    3.4e38, perturb_floor * scale = 1.7e37, and the initial conditions drawn around ordinary O(1) states
+    of memory land at ~1e37, where every rollout overflows."""
+    big = np.finfo(np.float32).max
+    obs_space = spaces.Box(np.array([-1.0, -big], np.float32), np.array([1.0, big], np.float32))
+    agent = DOVE(obs_space, spaces.Box(-1.0, 1.0, (1,), np.float32), TINY)
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-1.0, 1.0, (20, 2))
+    agent.memory = agent.memory.add(states, rng.uniform(-1, 1, (20, 1)), states, rng.standard_normal(20))
+    s0 = initial_states(agent.memory, agent.start_rng, 64, agent.config.perturb_scale, agent.start_floor)
+    assert np.abs(s0).max() < 100.0, f"initial conditions reach {np.abs(s0).max():.3g}"
+
+
+# --- divergence ---------------------------------------------------------------------------------------------
+
+
+def test_huge_rewards_stop_the_run_naming_the_model_loss():
+    env = RewardOverride(pendulum(), 1e308)  # finite, so memory takes it; eq. (1) overflows
+    agent = DOVE(env.observation_space, env.action_space, TINY)
+    with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError, match=r"^model loss \(eq. 1\)"):
+        agent.train(env, episodes=1)
+
+
+def _ready_agent() -> tuple[DOVE, np.ndarray]:
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, TINY)
+    agent.collect(env)
+    agent.train_model()
+    s0 = initial_states(agent.memory, np.random.default_rng(0), 8, 1.0, agent.start_floor)
+    return agent, s0
+
+
+def test_an_overflowing_ucb_stops_the_run_naming_the_policy_objective():
+    """A value of scale 1e200: the particles' returns differ by ~1e198, their variance overflows to inf."""
+    agent, s0 = _ready_agent()
+    value = {**agent.value, "out_std": np.array([1e200])}
+    with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError, match=r"^policy objective"):
+        policy_value_step(agent.policy, value, agent.model, agent.policy_opt, agent.value_opt, s0, agent.config)
+
+
+def test_an_overflowing_value_fit_stops_the_run_naming_the_value_loss():
+    """V = 1e200 + O(1) everywhere: eta_i = ... + gamma^T 1e200 is finite with an O(1) spread, so J is finite,
+    but (V(s0) - ucb)^2 ~ ((1 - gamma^T) 1e200)^2 overflows."""
+    agent, s0 = _ready_agent()
+    value = {**agent.value, "out_mean": np.array([1e200])}
+    with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError, match=r"^value loss \(eq. 6\)"):
+        policy_value_step(agent.policy, value, agent.model, agent.policy_opt, agent.value_opt, s0, agent.config)

@@ -1,0 +1,154 @@
+"""The benchmark script runs and reports what its docstring says; the speed-ups it measures keep the bits.
+
+Not a timed test: the numbers of a --smoke run mean nothing. The second half checks that mlp's fast
+path (bias and activation in place, on cache-sized blocks; weight or input gradients skipped where
+they are not needed) gives bit-for-bit the whole-array expressions that define it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dove_ref import mlp
+from dove_ref.normalizer import normalize_backward, normalize_forward
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMING_KEYS = {"size", "median_s", "min_s", "max_s", "spread", "times_s"}
+
+
+def load_benchmark():
+    """examples/benchmark.py as the module `benchmark` (importable by name, as its torch child needs)."""
+    if str(ROOT / "examples") not in sys.path:
+        sys.path.insert(0, str(ROOT / "examples"))
+    return importlib.import_module("benchmark")
+
+
+def check_timing(obj: dict, named: bool = True) -> None:
+    keys = TIMING_KEYS if named else TIMING_KEYS - {"size"}
+    assert keys <= set(obj), sorted(keys - set(obj))
+    assert obj["min_s"] <= obj["median_s"] <= obj["max_s"] and obj["min_s"] > 0
+    assert len(obj["times_s"]) >= 1
+
+
+def run_smoke(tmp_path: Path, *flags: str) -> dict:
+    bench = load_benchmark()
+    out = tmp_path / "bench.json"
+    returned = bench.main(bench.parse_args(["--smoke", "--repeats", "2", "--warmup", "0", "--json", str(out), *flags]))
+    data = json.loads(out.read_text())
+    assert data["step"] and data["step"][0]["size"] == returned["step"][0]["size"]
+    return data
+
+
+def test_smoke_run_writes_the_documented_json(tmp_path, capsys):
+    data = run_smoke(tmp_path, "--no-torch")
+    assert set(data) == {"machine", "peak", "step", "model", "env"}
+    assert {"numpy", "cores", "cpu"} <= set(data["machine"])
+    check_timing(data["peak"])
+    assert data["peak"]["gflops"] > 0
+    (step,) = data["step"]
+    check_timing(step)
+    step_keys = {"n", "m", "H", "M", "B", "T", "flops", "gflops", "frac_peak", "torch", "ratio_numpy_torch", "check"}
+    assert step_keys <= set(step)
+    assert step["torch"] is None and step["ratio_numpy_torch"] is None and step["flops"] > 0
+    assert np.isfinite(step["check"]["J_numpy"]) and np.isfinite(step["check"]["value_loss_numpy"])
+    for obj in data["model"]:
+        check_timing(obj)
+        assert obj["steps"] >= 1 and obj["flops"] > 0
+    assert [obj["size"] for obj in data["env"]] == [
+        "dove_envs/SparsePendulum-v0", "dove_envs/SparseMountainCar-v0", "dove_envs/Hopper-v0"
+    ]
+    for obj in data["env"]:
+        check_timing(obj)
+        assert obj["steps_per_s"] > 0
+    printed = capsys.readouterr().out
+    assert "| size |" in printed and "numpy/torch" in printed
+
+
+def test_smoke_run_with_torch_agrees_and_gives_the_ratio(tmp_path):
+    pytest.importorskip("torch")
+    data = run_smoke(tmp_path, "--parts", "step")
+    (step,) = data["step"]
+    check_timing(step["torch"], named=False)
+    assert step["check"]["agree"], step["check"]
+    assert step["ratio_numpy_torch"] == pytest.approx(step["median_s"] / step["torch"]["median_s"])
+
+
+def test_flop_count_of_one_layer():
+    bench = load_benchmark()
+    f = bench.matmul_flops((3, 5), rows=7)
+    assert f == {"forward": 2 * 7 * 3 * 5, "backward": 2 * 2 * 7 * 3 * 5}
+    assert bench.matmul_flops((3, 5), rows=7, weights=False)["backward"] == 2 * 7 * 3 * 5
+
+
+# --- the fast path is bit-for-bit the definitions ------------------------------------------------------
+
+
+def reference_forward(params, x):
+    """mlp.forward as the whole-array expressions of the module docstring (no blocks, no threads)."""
+    hidden, output = mlp.activation_names(params)
+    k = mlp.n_layers(params) - 1
+    h = normalize_forward(x, params["in_mean"], params["in_std"])
+    inputs, pre = [], []
+    for i in range(k + 1):
+        inputs.append(h)
+        z = h @ params[f"W{i}"] + params[f"b{i}"]
+        pre.append(z)
+        h = mlp.ACTIVATIONS[output if i == k else hidden].f(z)
+    return params["out_mean"] + params["out_std"] * h, (inputs, pre, h)
+
+
+def reference_backward(params, cache, dy):
+    hidden, output = mlp.activation_names(params)
+    inputs, pre, out = cache
+    k = mlp.n_layers(params) - 1
+    grads, dh = {}, dy * params["out_std"]
+    for i in range(k, -1, -1):
+        y_i = out if i == k else inputs[i + 1]
+        dz = dh * mlp.ACTIVATIONS[output if i == k else hidden].df(pre[i], y_i)
+        W = params[f"W{i}"]
+        if W.ndim == 3:
+            grads[f"W{i}"] = np.swapaxes(inputs[i], -1, -2) @ dz
+            grads[f"b{i}"] = dz.sum(axis=-2, keepdims=True)
+        else:
+            grads[f"W{i}"] = inputs[i].reshape(-1, inputs[i].shape[-1]).T @ dz.reshape(-1, dz.shape[-1])
+            grads[f"b{i}"] = dz.reshape(-1, dz.shape[-1]).sum(axis=0)
+        dh = dz @ np.swapaxes(W, -1, -2)
+    return grads, normalize_backward(dh, params["in_std"])
+
+
+@pytest.mark.parametrize("hidden", sorted(mlp.ACTIVATIONS))
+@pytest.mark.parametrize(
+    ("members", "shape", "width"),
+    [(None, (5,), 13), (None, (37, 5), 13), (None, (3, 200, 5), 200), (4, (4, 37, 5), 13), (2, (2, 700, 5), 64)],
+)
+def test_fast_forward_and_backward_are_bit_identical_to_the_definitions(hidden, members, shape, width):
+    """Includes arrays of several blocks, the last one partial (700 x 64 per member, 600 x 200)."""
+    rng = np.random.default_rng(7)
+    params = mlp.init_mlp(rng, (5, width, width, 3), hidden_activation=hidden, output_activation="tanh",
+                          members=members, in_mean=rng.normal(size=5), in_std=rng.uniform(0.5, 2, 5),
+                          out_mean=rng.normal(size=3), out_std=rng.uniform(0.5, 2, 3))
+    for key in mlp.trainable_keys(params):
+        params[key] = rng.normal(size=params[key].shape) / (np.sqrt(params[key].shape[-2]) if key[0] == "W" else 2)
+    x = 3.0 * rng.standard_normal(shape)
+    x_before = x.copy()
+    y, cache = mlp.forward(params, x)
+    y_ref, cache_ref = reference_forward(params, x)
+    assert np.array_equal(y, y_ref)
+    for ours, theirs in zip((cache.inputs, cache.pre, (cache.out,)), (cache_ref[0], cache_ref[1], (cache_ref[2],))):
+        assert all(np.array_equal(a, b) for a, b in zip(ours, theirs, strict=True))
+    dy = rng.standard_normal(y.shape)
+    dy_before = dy.copy()
+    grads, dx = mlp.backward(params, cache, dy)
+    grads_ref, dx_ref = reference_backward(params, cache_ref, dy)
+    assert np.array_equal(dx, dx_ref)
+    assert list(grads) == mlp.trainable_keys(params)
+    assert all(np.array_equal(grads[k], grads_ref[k]) for k in grads)
+    assert all(np.array_equal(mlp.param_backward(params, cache, dy)[k], grads_ref[k]) for k in grads)
+    assert np.array_equal(mlp.input_backward(params, cache, dy), dx_ref)
+    assert np.array_equal(x, x_before) and np.array_equal(dy, dy_before)  # inputs are not modified

@@ -1,0 +1,109 @@
+"""`Config`: valid defaults, frozen, dict round trip, a docstring per field, clear errors on bad values."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import json
+import math
+
+import pytest
+
+from dove_ref import config as config_module
+from dove_ref.config import Config
+
+
+def test_defaults_are_valid_and_the_paper_ensemble_size():
+    cfg = Config()
+    assert cfg.M == 5  # the paper's M (section 7)
+    assert 0.0 <= cfg.gamma < 1.0 and cfg.beta >= 0.0 and cfg.eps_sigma > 0.0
+    assert Config(**dataclasses.asdict(cfg)) == cfg
+
+
+def test_frozen():
+    cfg = Config()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.beta = 0.0  # type: ignore[misc]
+    assert cfg.beta == Config().beta
+
+
+def test_to_dict_from_dict_round_trip_through_json():
+    cfg = Config(K=3, N=50, M=2, beta=0.0, model_hidden=(8, 4), policy_hidden=(), seed=7)
+    data = cfg.to_dict()
+    assert set(data) == {f.name for f in dataclasses.fields(Config)}
+    back = Config.from_dict(json.loads(json.dumps(data)))
+    assert back == cfg
+    assert back.model_hidden == (8, 4) and isinstance(back.model_hidden, tuple)
+    assert Config.from_dict(Config().to_dict()) == Config()
+
+
+def test_from_dict_rejects_unknown_keys():
+    data = {**Config().to_dict(), "bta": 2.0, "horizon": 3}
+    with pytest.raises(ValueError, match=r"unknown fields \['bta', 'horizon'\]"):
+        Config.from_dict(data)
+
+
+def test_from_dict_validates_values():
+    with pytest.raises(ValueError, match=r"Config\.T"):
+        Config.from_dict({"T": 0})
+
+
+def test_every_field_has_a_docstring_in_the_source():
+    """Each annotated field of the class body is followed by a string literal (its docstring)."""
+    tree = ast.parse(inspect.getsource(config_module))
+    (cls,) = [node for node in tree.body if isinstance(node, ast.ClassDef) and node.name == "Config"]
+    fields = []
+    for stmt, following in zip(cls.body, [*cls.body[1:], None]):
+        if isinstance(stmt, ast.AnnAssign):
+            name = stmt.target.id  # type: ignore[attr-defined]
+            fields.append(name)
+            documented = (
+                isinstance(following, ast.Expr)
+                and isinstance(following.value, ast.Constant)
+                and isinstance(following.value.value, str)
+                and following.value.value.strip() != ""
+            )
+            assert documented, f"Config.{name} has no docstring"
+    assert fields == [f.name for f in dataclasses.fields(Config)]
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"beta": -1}, r"Config.beta: expected beta >= 0 \(beta = 0 is greedy\), got -1"),
+        ({"beta": math.nan}, r"Config.beta: expected beta >= 0"),
+        ({"M": 0}, r"Config.M: expected an integer >= 1, got 0"),
+        ({"M": 2.0}, r"Config.M: expected an integer >= 1"),
+        ({"M": True}, r"Config.M: expected an integer >= 1"),
+        ({"T": 0}, r"Config.T: expected an integer >= 1, got 0"),
+        ({"K": -1}, r"Config.K"),
+        ({"B": 0}, r"Config.B"),
+        ({"batch_size": 0}, r"Config.batch_size"),
+        ({"N": 0}, r"Config.N: expected None or an integer >= 1"),
+        ({"gamma": 1.0}, r"Config.gamma: expected a value in \[0, 1\), got 1.0"),
+        ({"gamma": -0.1}, r"Config.gamma: expected a value in \[0, 1\), got -0.1"),
+        ({"gamma": math.nan}, r"Config.gamma"),
+        ({"eps_sigma": 0.0}, r"Config.eps_sigma: expected a finite value > 0"),
+        ({"model_lr": math.inf}, r"Config.model_lr: expected a finite value > 0"),
+        ({"perturb_scale": -1.0}, r"Config.perturb_scale"),
+        ({"adam_beta1": 1.0}, r"Config.adam_beta1"),
+        ({"model_activation": "gelu"}, r"Config.model_activation: expected one of \[.*'tanh'.*\], got 'gelu'"),
+        ({"policy_activation": "Tanh"}, r"Config.policy_activation"),
+        ({"value_activation": ""}, r"Config.value_activation"),
+        ({"model_hidden": [64, 64]}, r"Config.model_hidden: expected a tuple of integers >= 1, got \[64, 64\]"),
+        ({"policy_hidden": (64, 0)}, r"Config.policy_hidden: expected a tuple of integers >= 1"),
+        ({"value_hidden": (64, -3)}, r"Config.value_hidden"),
+        ({"value_hidden": (1.5,)}, r"Config.value_hidden"),
+        ({"model_hidden": 64}, r"Config.model_hidden"),
+        ({"model_hidden": (True, 8)}, r"Config.model_hidden"),  # bool is rejected for M, K, ... too
+        ({"seed": -1}, r"Config.seed"),
+    ],
+)
+def test_bad_values_raise_a_clear_value_error(overrides, match):
+    with pytest.raises(ValueError, match=match):
+        Config(**overrides)
+
+
+def test_boundary_values_are_accepted():
+    Config(beta=0.0, gamma=0.0, M=1, T=1, perturb_scale=0.0, policy_hidden=(), N=1)

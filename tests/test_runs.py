@@ -1,0 +1,101 @@
+"""Run directories, resume and sweeps: what a researcher relies on when a run is stopped and started."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dove_ref import Config
+from dove_ref.checkpoint import load_checkpoint
+from dove_ref.runs import Task, run
+from dove_ref.sweep import sweep
+from dove_ref.tasks import TASKS
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = {"B": 2, "model_steps": 3, "batch_size": 8, "model_batch_size": 32, "model_hidden": (8,),
+        "policy_hidden": (8,), "value_hidden": (8,)}
+
+
+def tiny_task(name: str = "sparse_pendulum") -> Task:
+    task = TASKS[name]
+    return Task(task.name, task.env_id, Config(K=3, **TINY), task.env_kwargs, task.plane, task.info_keys)
+
+
+def records(path: Path) -> list[dict]:
+    return [json.loads(line) for line in (path / "metrics.jsonl").read_text().splitlines()]
+
+
+def without_time(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
+
+def test_a_resumed_run_equals_the_uninterrupted_run_bit_for_bit(tmp_path):
+    task = tiny_task()
+    run(task, task.config, tmp_path / "straight", quiet=True)
+    run(task, dataclasses.replace(task.config, K=1), tmp_path / "stopped", quiet=True)
+    run(task, task.config, tmp_path / "stopped", resume=True, quiet=True)
+    assert without_time(records(tmp_path / "straight")) == without_time(records(tmp_path / "stopped"))
+    env = task.make_env()
+    a = load_checkpoint(tmp_path / "straight" / "checkpoint.npz", env.observation_space, env.action_space)
+    b = load_checkpoint(tmp_path / "stopped" / "checkpoint.npz", env.observation_space, env.action_space)
+    for net in ("policy", "value", "model"):
+        for key, value in getattr(a, net).items():
+            assert np.array_equal(value, getattr(b, net)[key]), (net, key)
+    assert np.array_equal(a.memory.s, b.memory.s) and a.episode == b.episode == 3
+
+
+def test_resume_refuses_different_flags(tmp_path):
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    other = dataclasses.replace(task.config, beta=1.0)
+    with pytest.raises(ValueError, match="--resume"):
+        run(task, other, tmp_path, resume=True, quiet=True)
+
+
+def test_run_directory_holds_the_documented_files(tmp_path):
+    task = tiny_task()
+    summary = run(task, task.config, tmp_path, quiet=True)
+    assert Config.from_dict(json.loads((tmp_path / "config.json").read_text())) == task.config
+    rows = records(tmp_path)
+    assert [r["episode"] for r in rows] == [1, 2, 3]
+    for key in ("return", "goal_steps", "seconds", "model_loss", "value_loss", "J", "sigma"):
+        assert all(np.isfinite(r[key]) for r in rows), key
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved == summary and saved["returns"] == [r["return"] for r in rows]
+    assert saved["first_reward_episode"] is None and saved["finished"]
+    assert sorted(p.name for p in (tmp_path / "maps").iterdir()) == [f"ep00{i}.npz" for i in range(4)]
+
+
+def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path, monkeypatch):
+    overrides = {"K": 2, **TINY}
+    summaries = sweep("sparse_pendulum", ["dove", "dve"], [0, 1], tmp_path / "sweep", overrides=overrides,
+                      workers=2)
+    assert [(s["variant"], s["seed"]) for s in summaries] == [("dove", 0), ("dove", 1), ("dve", 0), ("dve", 1)]
+    alone = run(TASKS["sparse_pendulum"], Config(**{**TINY, "K": 2, "seed": 1, "beta": 0.0}), tmp_path / "alone",
+                variant="dve", quiet=True)
+    assert alone["returns"] == summaries[3]["returns"]
+    assert without_time(records(tmp_path / "alone")) == without_time(records(tmp_path / "sweep" / "dve-seed1"))
+    assert summaries[0]["returns"] != summaries[1]["returns"]  # different seeds, different runs
+    again = sweep("sparse_pendulum", ["dove", "dve"], [0, 1], tmp_path / "sweep", overrides=overrides, workers=2)
+    assert again == summaries  # nothing re-ran: the summaries (with their timings) are the saved ones
+
+
+def test_sweep_on_a_local_ray_instance(tmp_path):
+    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+    summaries = sweep("sparse_pendulum", ["dove"], [0], tmp_path, overrides={"K": 1, **TINY}, ray_address="local")
+    assert summaries[0]["finished"]
+
+
+def test_the_example_script_runs_and_prints_one_line_per_episode(tmp_path):
+    flags = ["--episodes", "2", "--B", "2", "--model_steps", "3", "--model_hidden", "8", "--policy_hidden", "8",
+             "--value_hidden", "8", "--batch_size", "8", "--out", str(tmp_path)]
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "sparse_pendulum.py"), *flags],
+                         capture_output=True, text=True, check=True, cwd=tmp_path).stdout
+    lines = [line for line in out.splitlines() if line.startswith("episode=")]
+    assert [line.split()[0] for line in lines] == ["episode=1", "episode=2"]
+    assert "goal_steps=" in lines[0] and "seconds=" in lines[0]
+    assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 2

@@ -1,0 +1,38 @@
+"""V's output rescaling (value.rescale_value_output) changes the scaling, never the function."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from dove_ref import mlp
+from dove_ref.value import rescale_value_output
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    hidden=st.lists(st.integers(1, 8), min_size=0, max_size=2),
+    activation=st.sampled_from(["tanh", "swish", "softplus"]),
+    mean=st.floats(-1e3, 1e3),
+    log_std=st.floats(-3, 3),
+)
+def test_rescaling_preserves_every_value(seed, hidden, activation, mean, log_std):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 5))
+    value = mlp.init_mlp(rng, (n, *hidden, 1), hidden_activation=activation,
+                         out_mean=rng.normal(size=1) * 10, out_std=rng.uniform(0.1, 10, size=1))
+    value = {**value, **{k: v + rng.normal(size=v.shape) for k, v in value.items() if k[0] == "b"}}
+    x = rng.normal(size=(20, n))
+    before = mlp.forward(value, x)[0]
+    rescaled = rescale_value_output(value, mean, 10.0**log_std)
+    after = mlp.forward(rescaled, x)[0]
+    assert rescaled["out_mean"][0] == mean and rescaled["out_std"][0] == 10.0**log_std
+    scale = max(np.abs(before).max(), abs(mean), 1.0)
+    assert np.abs(after - before).max() <= 1e-12 * scale
+
+
+def test_rescaling_rejects_a_bad_scale():
+    value = mlp.init_mlp(np.random.default_rng(0), (2, 4, 1), hidden_activation="tanh")
+    for mean, std in [(0.0, 0.0), (0.0, -1.0), (np.nan, 1.0), (0.0, np.inf)]:
+        with pytest.raises(ValueError, match="rescale_value_output"):
+            rescale_value_output(value, mean, std)
