@@ -43,7 +43,7 @@ def policy_value_step(
     Value step: roll out again under the updated policy and descend mean((V(s0) - ucb)^2), ucb fixed.
     Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, value loss).
     """
-    kw = {"T": cfg.T, "gamma": cfg.gamma, "beta": cfg.beta, "eps_sigma": cfg.eps_sigma}
+    kw = cfg.rollout_kwargs
     adam = {"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
     out, cache = ucb_rollout(policy, model, value, s0, **kw)
     J = check_loss(out.J, "policy objective J (eq. 5)", "in a policy step")
@@ -147,8 +147,7 @@ class DOVE:
         for b in range(cfg.B):
             s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor)
             if b == 0:  # V's output scale follows its targets (see value.rescale_value_output)
-                kw = {"T": cfg.T, "gamma": cfg.gamma, "beta": cfg.beta, "eps_sigma": cfg.eps_sigma}
-                target = ucb_returns(self.policy, self.model, self.value, s0, **kw).ucb
+                target = ucb_returns(self.policy, self.model, self.value, s0, **cfg.rollout_kwargs).ucb
                 std = max(float(target.std()), cfg.value_std_floor)
                 self.value = rescale_value_output(self.value, float(target.mean()), std)
             (self.policy, self.value, self.policy_opt, self.value_opt), stats[b] = policy_value_step(

@@ -137,6 +137,11 @@ class Config:
         if not _is_int(self.seed) or self.seed < 0:
             raise ValueError(f"Config.seed: expected an integer >= 0, got {self.seed!r}")
 
+    @property
+    def rollout_kwargs(self) -> dict[str, float]:
+        """T, gamma, beta, eps_sigma: the constants of eqs. (2)-(5), as keyword arguments of the rollout."""
+        return {"T": self.T, "gamma": self.gamma, "beta": self.beta, "eps_sigma": self.eps_sigma}
+
     def to_dict(self) -> dict:
         """Plain JSON-ready dict of every field."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}

@@ -21,7 +21,7 @@ import numpy as np
 from dove_ref.agent import DOVE
 from dove_ref.ensemble import model_step
 from dove_ref.mlp import forward
-from dove_ref.rollout import ucb_rollout
+from dove_ref.rollout import ucb_returns
 
 
 @dataclass(frozen=True)
@@ -48,9 +48,7 @@ def state_maps(agent: DOVE, obs: np.ndarray) -> dict[str, np.ndarray]:
     a = agent.act(obs)
     M = cfg.M
     _, r, _ = model_step(agent.model, np.broadcast_to(obs, (M, *obs.shape)), np.broadcast_to(a, (M, *a.shape)))
-    out, _ = ucb_rollout(
-        agent.policy, agent.model, agent.value, obs, T=cfg.T, gamma=cfg.gamma, beta=cfg.beta, eps_sigma=cfg.eps_sigma
-    )
+    out = ucb_returns(agent.policy, agent.model, agent.value, obs, **cfg.rollout_kwargs)
     return {
         "reward_mean": r.mean(axis=0),
         "reward_std": r.std(axis=0),

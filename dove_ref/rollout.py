@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from dove_ref.ensemble import ModelStepCache, model_predict, model_step, model_step_input_backward
-from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, predict
+from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, predict, trainable_keys
 
 
 class Rollout(NamedTuple):
@@ -134,7 +134,7 @@ def ucb_rollout_backward(
     d_eta = ucb_backward(out.eta, out.mu, out.sigma, cache.beta, d_ucb)
     # the models and V are not trained by J: only their input gradients are computed
     ds = input_backward(value, cache.value, (cache.gamma**T * d_eta)[..., None])
-    grads = {key: 0.0 for key in policy if key[0] in "Wb" and key[1:].isdigit()}
+    grads = {key: np.zeros_like(policy[key]) for key in trainable_keys(policy)}
     for t in range(T - 1, -1, -1):
         ds, da = model_step_input_backward(model, cache.model[t], ds, cache.gamma**t * d_eta)
         p_grads, ds_policy = backward(policy, cache.policy[t], da)
