@@ -9,7 +9,7 @@ implementation (PyTorch, JAX, CUDA) computes the same keys from the same case an
     case = random_case(0, n=3, m=1, M=5, B=8, T=10, hidden=(32, 32), activation="swish")
     compare(evaluate(case), theirs(case), rtol=1e-10)
 
-Every key, shape and formula is listed in CASE_KEYS and OUTPUT_KEYS, which docs/oracle.md mirrors.
+Every key, shape and formula is listed in CASE_KEYS and OUTPUT_KEYS, which the README's oracle section mirrors.
 The ensemble axis is first everywhere: eta is (M, B). On the command line:
 
     python -m dove_ref.oracle export --seed 0 --out case.npz --n 3 --m 1 --M 5 --B 8 --T 10
@@ -114,7 +114,7 @@ _INTEGERS = ("T", "adam/step")
 
 
 def key_table(keys: Mapping[str, tuple[str, str]]) -> str:
-    """A markdown table of CASE_KEYS or OUTPUT_KEYS (what docs/oracle.md shows)."""
+    """A markdown table of CASE_KEYS or OUTPUT_KEYS (what the README's oracle section shows)."""
     lines = ["| key | shape | meaning |", "|---|---|---|"]
     lines += [f"| `{key}` | {shape} | {meaning} |" for key, (shape, meaning) in keys.items()]
     return "\n".join(lines)

@@ -1,6 +1,6 @@
 """An independent PyTorch implementation of DOVE's oracle contract, checked against `dove_ref.oracle`.
 
-Written from the "Use as an oracle" section of the README (docs/oracle.md) only: float64 tensors,
+Written from the "Use as an oracle" section of the README only: float64 tensors,
 autograd for every gradient, `torch.optim.Adam` for the optimiser step. It uses none of dove_ref's
 mathematics; `dove_ref.oracle` only makes the cases (`random_case`), the reference outputs
 (`evaluate`) and measures the errors (`discrepancies`, `compare`).

@@ -20,7 +20,6 @@ from tests.gradcheck import assert_grad_close, numerical_param_vjp
 
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = ROOT / "tests" / "golden"
-DOC = ROOT / "docs" / "oracle.md"
 
 GOLDEN_RTOL = 1e-13
 """Accepted relative error against a golden file when the bits differ (another BLAS or summation order)."""
@@ -116,7 +115,7 @@ def test_evaluate_keys_shapes_dtypes(sizes):
 
 
 def test_evaluate_follows_the_documented_formulas():
-    """Eqs. (4)-(6) and Adam, written out here from docs/oracle.md, on evaluate's own eta."""
+    """Eqs. (4)-(6) and Adam, written out here from the README, on evaluate's own eta."""
     case = small_case(5, M=4, B=3)
     out = oracle.evaluate(case)
     eta, beta, eps_sigma = out["eta"], float(case["beta"]), float(case["eps_sigma"])
@@ -172,7 +171,7 @@ def J_of(case: oracle.Case) -> float:
 
 
 def L_model_of(case: oracle.Case) -> float:
-    """Eq. (1) as docs/oracle.md writes it (forward only)."""
+    """Eq. (1) as the README writes it (forward only)."""
     model = oracle.net_params(case, "model")
     s, a, s_next, r = (case[f"batch/{k}"] for k in ("s", "a", "s_next", "r"))
     tau = np.concatenate([s_next - s, r[..., None]], axis=-1)
@@ -327,7 +326,7 @@ def test_golden_case_is_reproduced(name):
     path = GOLDEN / f"{name}.npz"
     case, expected = oracle.load(path)  # also checks format_version
     actual = oracle.evaluate(case)
-    assert list(actual) == list(expected), "keys changed: bump FORMAT_VERSION and regenerate (docs/oracle.md)"
+    assert list(actual) == list(expected), "keys changed: bump FORMAT_VERSION and regenerate (the README)"
     differ = [k for k in expected if not (actual[k].dtype == expected[k].dtype and
                                           np.array_equal(actual[k].view(np.uint64), expected[k].view(np.uint64)))]
     if differ:
@@ -354,21 +353,19 @@ def test_write_golden_is_deterministic(tmp_path):
 
 # --- documentation ----------------------------------------------------------------------------------------
 def _doc() -> str:
-    if DOC.exists():
-        return DOC.read_text()
-    readme = (ROOT / "README.md").read_text()  # once the section is pasted into the README
-    assert "Use as an oracle" in readme, "neither docs/oracle.md nor a README section 'Use as an oracle'"
-    return readme.split("Use as an oracle", 1)[1]
+    readme = (ROOT / "README.md").read_text()
+    assert "## Use as an oracle" in readme, "the README has no section 'Use as an oracle'"
+    return readme.split("## Use as an oracle", 1)[1].split("\n## ", 1)[0]
 
 
 def test_doc_mirrors_every_case_and_output_key():
     doc = _doc()
     missing = [key for key in (*oracle.CASE_KEYS, *oracle.OUTPUT_KEYS) if f"`{key}`" not in doc]
-    assert not missing, f"docs/oracle.md does not document {missing}"
+    assert not missing, f"the README does not document {missing}"
     rows = [line for line in (oracle.key_table(oracle.CASE_KEYS) + "\n" + oracle.key_table(oracle.OUTPUT_KEYS))
             .splitlines()[2:] if line.startswith("| `")]
     stale = [row for row in rows if row not in doc]
-    assert not stale, "docs/oracle.md's key tables differ from `python -m dove_ref.oracle keys`:\n" + "\n".join(stale)
+    assert not stale, "the README's key tables differ from `python -m dove_ref.oracle keys`:\n" + "\n".join(stale)
     assert f"format_version = {oracle.FORMAT_VERSION}" in doc
     for phrase in ("sqrt(var + eps_sigma)", "in_std", "tanh", "gamma^T", "python -m dove_ref.oracle golden"):
         assert phrase in doc
