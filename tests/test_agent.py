@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from dove_ref import DOVE, Config, DivergenceError
 from dove_ref.agent import policy_value_step
+from dove_ref.checkpoint import agent_state
 from dove_ref.memory import initial_states
 
 TINY = Config(
@@ -62,16 +63,8 @@ def trained(seed: int) -> tuple[DOVE, list[dict]]:
 
 
 def state_arrays(agent: DOVE) -> dict[str, np.ndarray]:
-    """Every array of the agent's state: the three networks, their Adam moments, and the memory."""
-    out = {}
-    for net, params in agent.networks().items():
-        out.update({f"{net}.{k}": v for k, v in params.items()})
-    for net, opt in agent.optimisers().items():
-        out.update({f"{net}.adam.m.{k}": v for k, v in opt.m.items()})
-        out.update({f"{net}.adam.v.{k}": v for k, v in opt.v.items()})
-        out[f"{net}.adam.step"] = np.array(opt.step)
-    out.update({f"memory.{f}": getattr(agent.memory, f) for f in agent.memory._fields})
-    return out
+    """Every array of the agent's state (networks, Adam moments, memory, RNG streams), as checkpointed."""
+    return agent_state(agent)
 
 
 # --- reproducibility -----------------------------------------------------------------------------------------
@@ -91,7 +84,7 @@ def test_same_seed_gives_bit_identical_parameters_and_memory():
 def test_different_seed_gives_different_parameters():
     (a, _), (b, _) = trained(3), trained(4)
     arrays_a, arrays_b = state_arrays(a), state_arrays(b)
-    for key in ("policy.W0", "value.W0", "model.W0", "model.W1", "memory.s", "memory.a"):
+    for key in ("policy/W0", "value/W0", "model/W0", "model/W1", "memory/s", "memory/a"):
         assert not np.array_equal(arrays_a[key], arrays_b[key]), key
 
 
@@ -100,7 +93,7 @@ def test_training_changes_every_network():
     agent = DOVE(env.observation_space, env.action_space, TINY)
     before = {k: v.copy() for k, v in state_arrays(agent).items()}
     agent.train(env, episodes=1)
-    for key in ("policy.W0", "policy.W1", "value.W0", "model.W0", "model.W2"):
+    for key in ("policy/W0", "policy/W1", "value/W0", "model/W0", "model/W2"):
         assert not np.array_equal(before[key], state_arrays(agent)[key]), key
 
 
@@ -211,7 +204,8 @@ def test_nan_rewards_from_the_env_are_rejected_before_training():
         agent.train(RewardOverride(pendulum(), np.nan), episodes=1)
     assert len(agent.memory) == 0 and agent.episode == 0
     for key, value in state_arrays(agent).items():
-        assert np.array_equal(value, before[key]), key
+        if not key.startswith("rng/"):  # the episode's reset seed was drawn before the bad reward came
+            assert np.array_equal(value, before[key]), key
 
 
 def test_nan_observations_from_the_env_are_rejected():
