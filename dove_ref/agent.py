@@ -20,12 +20,12 @@ from collections.abc import Callable
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_init, adam_step
-from dove_ref.checks import action_box, as_f64, box_space, check_loss, observation_scale
+from dove_ref.checks import UNBOUNDED, action_box, as_f64, box_space, check_loss, observation_scale
 from dove_ref.config import Config
 from dove_ref.ensemble import fit_model
 from dove_ref.memory import Memory, initial_states
 from dove_ref.mlp import Params, forward, trainable_keys
-from dove_ref.networks import init_model, init_policy, init_value
+from dove_ref.networks import init_model, init_policy, init_value, squash_penalty
 from dove_ref.rollout import ucb_returns, ucb_rollout, ucb_rollout_backward
 from dove_ref.value import rescale_value_output, value_loss
 
@@ -49,7 +49,10 @@ def policy_value_step(
     J = check_loss(out.J, "policy objective J (eq. 5)", "in a policy step")
     grads, _ = ucb_rollout_backward(policy, model, value, out, cache)
     del cache  # T steps of activations, no longer needed
-    ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J
+    if cfg.squash_penalty > 0:
+        _, penalty_grads = squash_penalty(policy, s0, cfg.squash_penalty)
+        grads = {k: g - penalty_grads[k] for k, g in grads.items()}
+    ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J (- the squash penalty)
     policy, policy_opt = adam_step(policy, ascent, policy_opt, lr=cfg.policy_lr, **adam)
     target = ucb_returns(policy, model, value, s0, **kw).ucb
     loss, v_grads = value_loss(value, s0, target)
@@ -61,7 +64,13 @@ def policy_value_step(
 class DOVE:
     """The agent: networks, optimiser states, memory and RNG streams, trained by `train`."""
 
-    def __init__(self, observation_space: object, action_space: object, config: Config | None = None):
+    def __init__(
+        self, observation_space: object, action_space: object, config: Config | None = None,
+        project_states: Callable[[np.ndarray], np.ndarray] | None = None,
+    ):
+        """`project_states` (optional) maps perturbed initial conditions s0 (B, n) back onto the set of
+        valid observations (e.g. the pendulum's unit circle, `dove_envs.sparse_pendulum.project_observation`);
+        they are always clipped to the observation Box where it is bounded."""
         self.config = cfg = Config() if config is None else config
         self.observation_space = box_space(observation_space, "observation_space")
         self.action_space = box_space(action_space, "action_space")
@@ -83,6 +92,10 @@ class DOVE:
         self.input_floor = cfg.input_std_floor * np.concatenate([self.obs_scale, half_range])
         self.target_floor = np.append(cfg.target_std_floor * self.obs_scale, cfg.reward_std_floor)
         self.start_floor = cfg.perturb_floor * self.obs_scale
+        self.project_states = project_states
+        low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
+        self.obs_low = np.where(np.abs(low) <= UNBOUNDED, low, -np.inf)
+        self.obs_high = np.where(np.abs(high) <= UNBOUNDED, high, np.inf)
 
     def act(self, obs: object) -> np.ndarray:
         """The deterministic action pi(obs): obs (n,) -> (m,), or (B, n) -> (B, m), float64."""
@@ -140,12 +153,22 @@ class DOVE:
         )
         return float(losses[-max(1, len(losses) // 10):].mean())
 
+    def initial_states(self) -> np.ndarray:
+        """A batch s0 (batch_size, n) of initial conditions: states of D perturbed locally (memory.py),
+        clipped to the observation Box and projected by `project_states`, so that none is impossible."""
+        cfg = self.config
+        s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor)
+        s0 = np.clip(s0, self.obs_low, self.obs_high)
+        if self.project_states is not None:
+            s0 = as_f64(self.project_states(s0), "project_states(s0)", s0.shape)
+        return s0
+
     def improve(self, on_progress: Progress | None = None) -> dict[str, float]:
         """B iterations of one policy step and one value step, eq. (6)."""
         cfg = self.config
         stats = np.empty((cfg.B, 3))
         for b in range(cfg.B):
-            s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor)
+            s0 = self.initial_states()
             if b == 0:  # V's output scale follows its targets (see value.rescale_value_output)
                 target = ucb_returns(self.policy, self.model, self.value, s0, **cfg.rollout_kwargs).ucb
                 std = max(float(target.std()), cfg.value_std_floor)

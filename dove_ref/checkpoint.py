@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -50,12 +51,18 @@ def _sub(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
     return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
 
 
-def restore_agent(state: dict[str, np.ndarray], observation_space: object, action_space: object) -> DOVE:
-    """A DOVE agent whose every array and RNG stream equals the one `agent_state` saved."""
+def restore_agent(
+    state: dict[str, np.ndarray], observation_space: object, action_space: object,
+    project_states: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> DOVE:
+    """A DOVE agent whose every array and RNG stream equals the one `agent_state` saved.
+
+    `project_states` is not saved (a function): pass the one the agent was built with."""
     version = int(state["checkpoint_version"])
     if version != CHECKPOINT_VERSION:
         raise ValueError(f"checkpoint: expected version {CHECKPOINT_VERSION}, got {version}")
-    agent = DOVE(observation_space, action_space, Config.from_dict(json.loads(str(state["config"]))))
+    config = Config.from_dict(json.loads(str(state["config"])))
+    agent = DOVE(observation_space, action_space, config, project_states=project_states)
     agent.policy, agent.value, agent.model = (_sub(state, f"{net}/") for net in ("policy", "value", "model"))
     for net in ("policy", "value", "model"):
         opt = AdamState(_sub(state, f"opt/{net}/m/"), _sub(state, f"opt/{net}/v/"), int(state[f"opt/{net}/step"]))
@@ -78,7 +85,10 @@ def save_checkpoint(agent: DOVE, path: str | Path) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: str | Path, observation_space: object, action_space: object) -> DOVE:
-    """Restore an agent saved by `save_checkpoint`."""
+def load_checkpoint(
+    path: str | Path, observation_space: object, action_space: object,
+    project_states: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> DOVE:
+    """Restore an agent saved by `save_checkpoint` (see `restore_agent` for `project_states`)."""
     with np.load(path, allow_pickle=False) as data:
-        return restore_agent({k: data[k] for k in data.files}, observation_space, action_space)
+        return restore_agent({k: data[k] for k in data.files}, observation_space, action_space, project_states)

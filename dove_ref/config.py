@@ -44,8 +44,10 @@ class Config:
     """sigma = sqrt(var + eps_sigma) in eq. (5), so sigma's gradient exists at zero ensemble spread."""
     batch_size: int = 128
     """Initial states per batch (the B of array shapes s0 (B, n)), sampled from memory (Algorithm 1)."""
-    perturb_scale: float = 1.0
-    """Initial conditions: s0 = s + perturb_scale * spread * N(0, 1), s from memory (Algorithm 1)."""
+    perturb_scale: float = 2.0
+    """Initial conditions: s0 = s + perturb_scale * spread * N(0, 1), s from memory (Algorithm 1), then
+    clipped to the observation Box and projected onto valid observations (DOVE.initial_states). Ours:
+    with 1.0 the sparse pendulum found no reward in 2 of 5 seeds in 8 episodes; with 2.0, all 5 by episode 5."""
     perturb_floor: float = 0.05
     """spread = max(std(memory), perturb_floor * observation scale), so a memory of one state at rest
     still gives initial conditions around it (observation scale: half the Box range, or 1 if infinite)."""
@@ -78,6 +80,10 @@ class Config:
     policy_init_scale: float = 1e-4
     """Scale of the policy's last-layer weights at init: the initial policy produces no visible motion
     (actions within 1e-3 of the box centre), as in the paper's pendulum (section 7.1)."""
+    squash_penalty: float = 0.01
+    """Ours, not the paper's: the policy step ascends J - squash_penalty * mean(z^2) over s0, z the
+    policy's pre-tanh output. Without it the first episode's optimism drives z to ~4.8 (tanh' ~ 3e-4)
+    and the policy stays at full torque for good: the constant-torque trap of the prototype notes."""
     value_hidden: tuple[int, ...] = (64, 64)
     """Hidden widths of the optimistic value function V_nu."""
     value_activation: str = "tanh"
@@ -120,8 +126,9 @@ class Config:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 < value < float("inf")):
                 raise ValueError(f"Config.{name}: expected a finite value > 0, got {value!r}")
-        if not 0.0 <= self.perturb_scale < float("inf"):
-            raise ValueError(f"Config.perturb_scale: expected a finite value >= 0, got {self.perturb_scale!r}")
+        for name in ("perturb_scale", "squash_penalty"):
+            if not 0.0 <= getattr(self, name) < float("inf"):
+                raise ValueError(f"Config.{name}: expected a finite value >= 0, got {getattr(self, name)!r}")
         for name in ("adam_beta1", "adam_beta2"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"Config.{name}: expected a value in [0, 1), got {getattr(self, name)!r}")

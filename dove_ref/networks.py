@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from dove_ref.config import Config
-from dove_ref.mlp import Params, init_mlp
+from dove_ref.mlp import Params, forward, init_mlp, param_backward
 
 
 def init_model(rng: np.random.Generator, n: int, m: int, cfg: Config) -> Params:
@@ -48,3 +48,15 @@ def init_value(rng: np.random.Generator, obs_scale: np.ndarray, cfg: Config) -> 
         last_layer_scale=cfg.value_init_scale,
         in_std=obs_scale,
     )
+
+
+def squash_penalty(policy: Params, s0: np.ndarray, weight: float) -> tuple[float, Params]:
+    """P = weight * mean(z^2) over s0 (B, n), z the policy's pre-tanh output, and dP/dtheta.
+
+    Ours, not the paper's (Config.squash_penalty): the policy step ascends J - P, which keeps z where
+    tanh still has a gradient.
+    """
+    m = policy["out_mean"].shape[0]
+    pre_squash = {**policy, "output_activation": np.array("identity"), "out_mean": np.zeros(m), "out_std": np.ones(m)}
+    z, cache = forward(pre_squash, s0)
+    return weight * float(np.mean(z * z)), param_backward(pre_squash, cache, 2.0 * weight * z / z.size)

@@ -19,6 +19,7 @@ import dataclasses
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,6 +51,8 @@ class Task:
     """A 2-d state plane for the Figure 1 maps, or None."""
     info_keys: tuple[str, ...] = ()
     """Numeric `info` entries whose episode mean goes into each record (as mean_<key>)."""
+    project_states: Callable[[np.ndarray], np.ndarray] | None = None
+    """Maps initial conditions onto valid observations (DOVE's `project_states`), or None."""
 
     def make_env(self):
         import dove_envs  # noqa: F401  (registers the dove_envs/* ids)
@@ -127,14 +130,14 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
     metrics_path, checkpoint_path = out / "metrics.jsonl", out / "checkpoint.npz"
     records: list[dict] = []
     if resume and checkpoint_path.exists():
-        agent = load_checkpoint(checkpoint_path, env.observation_space, env.action_space)
+        agent = load_checkpoint(checkpoint_path, env.observation_space, env.action_space, task.project_states)
         if dataclasses.replace(agent.config, K=cfg.K) != cfg:
             raise ValueError(f"--resume: the flags differ from the Config of the run in {out}; only --episodes may")
         agent.config = cfg
         lines = metrics_path.read_text().splitlines() if metrics_path.exists() else []
         records = [json.loads(line) for line in lines[: agent.episode]]
     else:
-        agent = DOVE(env.observation_space, env.action_space, cfg)
+        agent = DOVE(env.observation_space, env.action_space, cfg, project_states=task.project_states)
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     metrics_path.write_text("".join(json.dumps(r) + "\n" for r in records))
     if task.plane is not None and not (out / "maps" / "ep000.npz").exists():

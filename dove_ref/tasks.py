@@ -10,6 +10,7 @@ public: every value here is ours, and was picked on the task named).
 from __future__ import annotations
 
 import numpy as np
+from dove_envs.sparse_pendulum import project_observation
 
 from dove_ref.config import Config
 from dove_ref.maps import Plane
@@ -33,6 +34,7 @@ TASKS: dict[str, Task] = {
         config=Config(),  # the Config defaults were chosen on this task
         plane=Plane("angle theta (rad, 0 = upright)", (-np.pi, np.pi), "angular velocity (rad/s)", (-8.0, 8.0),
                     pendulum_obs),
+        project_states=project_observation,  # perturbed [cos, sin] back onto the unit circle
     ),
     "sparse_mountain_car": Task(
         name="sparse_mountain_car",

@@ -58,6 +58,15 @@ def observation(state: np.ndarray) -> np.ndarray:
     return np.stack([np.cos(th), np.sin(th), thdot], axis=-1)
 
 
+def project_observation(obs: np.ndarray) -> np.ndarray:
+    """The valid observation (..., 3) nearest in angle to any [c, s, thdot] (..., 3): [cos, sin] of
+    atan2(s, c), thdot clipped to +-MAX_SPEED. For agents that perturb observations (DOVE's initial
+    conditions), which otherwise leave the unit circle that every real observation lies on."""
+    obs = np.asarray(obs, dtype=np.float64)
+    th = np.arctan2(obs[..., 1], obs[..., 0])
+    return np.stack([np.cos(th), np.sin(th), np.clip(obs[..., 2], -MAX_SPEED, MAX_SPEED)], axis=-1)
+
+
 def goal(state: np.ndarray) -> np.ndarray:
     """True (...,) where the pole is within 15 degrees of upright: |angle_normalize(theta)| <= 15 deg."""
     th = np.asarray(state, dtype=np.float64)[..., 0]

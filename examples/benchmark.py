@@ -203,12 +203,13 @@ def torch_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg
                 out[k] = t.requires_grad_(grad and k in trainable_keys(params))
         return out
 
-    def net(p: dict, x):
+    def net(p: dict, x, pre_output: bool = False):
         k = sum(1 for key in p if key[0] == "W" and key[1:].isdigit()) - 1
         h = (x - p["in_mean"]) / p["in_std"]
-        for i in range(k + 1):
-            h = acts[p["output_activation"] if i == k else p["hidden_activation"]](h @ p[f"W{i}"] + p[f"b{i}"])
-        return p["out_mean"] + p["out_std"] * h
+        for i in range(k):
+            h = acts[p["hidden_activation"]](h @ p[f"W{i}"] + p[f"b{i}"])
+        z = h @ p[f"W{k}"] + p[f"b{k}"]
+        return z if pre_output else p["out_mean"] + p["out_std"] * acts[p["output_activation"]](z)
 
     def rollout(pol: dict, val: dict, mod: dict, s0t):
         n, M = s0t.shape[1], mod["W0"].shape[0]
@@ -241,8 +242,9 @@ def torch_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg
         pol, val, val_fixed, p_opt, v_opt = state
         ucb, sigma = rollout(pol, val_fixed, mod, s0t)  # V(s_T) enters J, but V is not trained here
         J = ucb.mean()
+        penalty = cfg.squash_penalty * (net(pol, s0t, pre_output=True) ** 2).mean()  # Config.squash_penalty
         p_opt.zero_grad()
-        (-J).backward()  # ascend J
+        (penalty - J).backward()  # ascend J - penalty
         p_opt.step()
         with torch.no_grad():
             target = rollout(pol, val_fixed, mod, s0t)[0]

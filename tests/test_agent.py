@@ -235,6 +235,38 @@ def test_float32_max_observation_bounds_do_not_blow_up_the_initial_conditions():
     assert np.abs(s0).max() < 100.0, f"initial conditions reach {np.abs(s0).max():.3g}"
 
 
+def test_initial_conditions_stay_in_the_observation_box_and_are_projected():
+    """Perturbed initial conditions are clipped to the bounded observation dimensions, and then mapped
+    by `project_states`: for the pendulum onto the unit circle that every real observation lies on
+    (unprojected, perturb_scale = 2 puts most of them off it, where the models never get data)."""
+    from dove_envs.sparse_pendulum import project_observation
+
+    env = gym.make("dove_envs/SparsePendulum-v0")
+    cfg = dataclasses.replace(TINY, perturb_scale=2.0)
+    rng = np.random.default_rng(0)
+    th, thdot = rng.uniform(-np.pi, np.pi, 50), rng.uniform(-7.9, 7.9, 50)
+    states = np.stack([np.cos(th), np.sin(th), thdot], axis=1)
+    for project in (None, project_observation):
+        agent = DOVE(env.observation_space, env.action_space, cfg, project_states=project)
+        agent.memory = agent.memory.add(states, rng.uniform(-2, 2, (50, 1)), states, np.zeros(50))
+        s0 = agent.initial_states()
+        assert s0.shape == (cfg.batch_size, 3)
+        assert np.all(np.abs(s0[:, :2]) <= 1.0) and np.all(np.abs(s0[:, 2]) <= 8.0)
+        radius = np.hypot(s0[:, 0], s0[:, 1])
+        if project is None:
+            assert np.abs(radius - 1.0).max() > 0.1  # the test can see an unprojected batch
+        else:
+            np.testing.assert_allclose(radius, 1.0, rtol=0, atol=1e-15)
+
+
+def test_a_projection_of_the_wrong_shape_is_rejected():
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, TINY, project_states=lambda s0: s0[:, :2])
+    agent.memory = agent.memory.add(np.zeros((3, 3)), np.zeros((3, 1)), np.zeros((3, 3)), np.zeros(3))
+    with pytest.raises(ValueError, match=r"project_states\(s0\): expected shape \(8, 3\)"):
+        agent.initial_states()
+
+
 # --- divergence ---------------------------------------------------------------------------------------------
 
 

@@ -159,3 +159,16 @@ def test_random_torques_never_reach_the_goal():
     for _ in range(sp.EPISODE_STEPS):
         found.append(env.step(pump(env.unwrapped.state))[4]["in_goal"])
     assert any(found)
+
+
+def test_project_observation_keeps_valid_observations_and_maps_others_onto_the_circle():
+    rng = np.random.default_rng(0)
+    th, thdot = rng.uniform(-np.pi, np.pi, 1000), rng.uniform(-8.0, 8.0, 1000)
+    valid = sp.observation(np.stack([th, thdot], axis=-1))
+    np.testing.assert_allclose(sp.project_observation(valid), valid, rtol=0, atol=1e-15)
+    scale = rng.uniform(0.1, 3.0, (1000, 1))
+    off = valid * np.concatenate([scale, scale, 2 * np.ones((1000, 1))], axis=1)  # off the circle, thdot x2
+    projected = sp.project_observation(off)
+    np.testing.assert_allclose(projected[:, :2], valid[:, :2], rtol=0, atol=1e-15)  # same angle
+    np.testing.assert_array_equal(projected[:, 2], np.clip(2 * thdot, -8.0, 8.0))
+    assert sp.project_observation(np.zeros((2, 4, 3))).shape == (2, 4, 3)

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from dove_ref.ensemble import model_loss, model_step, model_step_backward, model_step_input_backward
 from dove_ref.mlp import forward, trainable_keys
+from dove_ref.networks import squash_penalty
 from dove_ref.rollout import ucb_backward, ucb_forward, ucb_rollout, ucb_rollout_backward
 from dove_ref.value import value_loss
 from tests.builders import HIDDEN_ACTIVATIONS, KinkWatch, dims, hidden_sizes, random_mlp, random_networks, seeds
@@ -140,6 +141,31 @@ def test_value_loss_value_and_gradients(seed, n, hidden, act, B):
     assume(not watch.crossed)
     for key in trainable_keys(value):
         assert_grad_close(c * grads[key], numeric[key], f"value loss d/d{key}", scale_floor=fd_scale_floor(c, loss))
+
+
+@given(seed=seeds, n=dims, m=dims, hidden=hidden_sizes, act=activations, B=batches,
+       weight=st.floats(1e-3, 10.0))
+def test_squash_penalty_value_and_gradients(seed, n, m, hidden, act, B, weight):
+    rng = np.random.default_rng(seed)
+    policy = random_mlp(rng, (n, *hidden, m), act, output_activation="tanh")
+    s0 = rng.standard_normal((B, n))
+    penalty, grads = squash_penalty(policy, s0, weight)
+    # z from the policy's own output: y = out_mean + out_std tanh(z)
+    z = np.arctanh((forward(policy, s0)[0] - policy["out_mean"]) / policy["out_std"])
+    np.testing.assert_allclose(penalty, weight * np.mean(z**2), rtol=1e-8)
+
+    c = rng.standard_normal()
+    watch = KinkWatch([(forward(policy, s0)[1], act)])
+
+    def penalty_of(p):
+        watch.see([(forward(p, s0)[1], act)])
+        return squash_penalty(p, s0, weight)[0]
+
+    numeric = {k: numerical_param_vjp(penalty_of, policy, k, c, **FD) for k in trainable_keys(policy)}
+    assume(not watch.crossed)
+    for key in trainable_keys(policy):
+        assert_grad_close(c * grads[key], numeric[key], f"squash penalty d/d{key}",
+                          scale_floor=fd_scale_floor(c, penalty))
 
 
 def test_value_loss_rejects_a_target_of_the_wrong_shape():
