@@ -68,9 +68,9 @@ class DOVE:
         self, observation_space: object, action_space: object, config: Config | None = None,
         project_states: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
-        """`project_states` (optional) maps perturbed initial conditions s0 (B, n) back onto the set of
-        valid observations (e.g. the pendulum's unit circle, `dove_envs.sparse_pendulum.project_observation`);
-        they are always clipped to the observation Box where it is bounded."""
+        """`project_states` (optional) maps perturbed initial conditions s0 (B, n) onto the set of valid
+        observations (e.g. the pendulum's unit circle, `dove_envs.sparse_pendulum.project_observation`);
+        without it they are clipped to the observation Box where it is bounded."""
         self.config = cfg = Config() if config is None else config
         self.observation_space = box_space(observation_space, "observation_space")
         self.action_space = box_space(action_space, "action_space")
@@ -155,13 +155,13 @@ class DOVE:
 
     def initial_states(self) -> np.ndarray:
         """A batch s0 (batch_size, n) of initial conditions: states of D perturbed locally (memory.py),
-        clipped to the observation Box and projected by `project_states`, so that none is impossible."""
+        then mapped by `project_states` if given, else clipped to the observation Box where bounded:
+        a perturbed state must still be one the env can be in, or the models are never corrected there."""
         cfg = self.config
         s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor)
-        s0 = np.clip(s0, self.obs_low, self.obs_high)
-        if self.project_states is not None:
-            s0 = as_f64(self.project_states(s0), "project_states(s0)", s0.shape)
-        return s0
+        if self.project_states is None:
+            return np.clip(s0, self.obs_low, self.obs_high)
+        return as_f64(self.project_states(s0), "project_states(s0)", s0.shape)
 
     def improve(self, on_progress: Progress | None = None) -> dict[str, float]:
         """B iterations of one policy step and one value step, eq. (6)."""

@@ -32,6 +32,7 @@ import numpy as np
 from dove_ref.adam import AdamState, adam_step
 from dove_ref.ensemble import model_loss
 from dove_ref.mlp import ACTIVATIONS, Params, init_mlp, n_layers, trainable_keys
+from dove_ref.networks import squash_penalty
 from dove_ref.oracle_compare import Discrepancy, compare, discrepancies, format_table
 from dove_ref.oracle_files import EXPECTED_PREFIX, export, load, load_npz, main, save_npz
 from dove_ref.rollout import ucb_rollout, ucb_rollout_backward
@@ -47,7 +48,7 @@ __all__ = [
 
 Case = dict[str, np.ndarray]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """Version of the contract (keys, shapes, formulas). Any change to what `evaluate` computes, or to the
 keys, bumps it and regenerates the golden files (`python -m dove_ref.oracle golden tests/golden`)."""
 
@@ -69,6 +70,7 @@ CASE_KEYS: dict[str, tuple[str, str]] = {
     "gamma": ("()", "discount factor"),
     "beta": ("()", "optimism: ucb = mu + beta * sigma"),
     "eps_sigma": ("()", "sigma = sqrt(var + eps_sigma), > 0"),
+    "squash_penalty": ("()", "weight lambda of the policy's squash penalty P (Config.squash_penalty), >= 0"),
     "batch/s": ("(M, b, n)", "model-learning batch, one per member: states"),
     "batch/a": ("(M, b, m)", "model-learning batch: actions"),
     "batch/s_next": ("(M, b, n)", "model-learning batch: next states"),
@@ -94,6 +96,8 @@ OUTPUT_KEYS: dict[str, tuple[str, str]] = {
     "J": ("()", "J = 1/B sum_b ucb_b, the policy objective of eq. (6)"),
     "dJ/policy/{key}": ("shape of policy/{key}", "dJ/d(policy/{key}) through all T steps of all M members"),
     "dJ/s0": ("(B, n)", "dJ/d(s0), summed over the members (all start at s0)"),
+    "P": ("()", "P = lambda/(B m) sum_b sum_j z_bj^2, z = the policy's pre-tanh output z_k at s0 (ours)"),
+    "dP/policy/{key}": ("shape of policy/{key}", "dP/d(policy/{key}); the policy step ascends J - P"),
     "L_value": ("()", "1/B sum_b (V(s0_b) - ucb_b)^2, eq. (6), target ucb held fixed"),
     "dL_value/value/{key}": ("shape of value/{key}", "dL_value/d(value/{key}), no gradient through ucb"),
     "L_model": ("()", "1/(M b) sum_i sum_k sum_j ((g_i(s_ik, a_ik) - tau_ik)_j / out_std_j)^2, eq. (1)"),
@@ -109,7 +113,7 @@ OUTPUT_KEYS: dict[str, tuple[str, str]] = {
 runs over the trainable keys W0, b0, ..., Wk, bk of the network (for adam/*: the keys of adam/param/*,
 which random_case sets to the policy's)."""
 
-_SCALARS = ("gamma", "beta", "eps_sigma", "adam/lr", "adam/beta1", "adam/beta2", "adam/eps")
+_SCALARS = ("gamma", "beta", "eps_sigma", "squash_penalty", "adam/lr", "adam/beta1", "adam/beta2", "adam/eps")
 _INTEGERS = ("T", "adam/step")
 
 
@@ -175,6 +179,8 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
         value = np.asarray(value)
         if value.dtype.kind == "f" and value.dtype != np.float64:
             problems.append(f"{key}: expected float64, got {value.dtype}")
+    if "squash_penalty" in case and np.asarray(case["squash_penalty"]).shape == () and case["squash_penalty"] < 0:
+        problems.append(f"squash_penalty: expected a value >= 0, got {float(case['squash_penalty'])}")
     if "T" in case and np.asarray(case["T"]).shape == () and int(case["T"]) < 1:
         problems.append(f"T: expected an integer >= 1, got {int(case['T'])}")
 
@@ -277,13 +283,14 @@ def random_case(
     gamma: float | None = None,
     beta: float | None = None,
     eps_sigma: float | None = None,
+    squash_penalty: float | None = None,
 ) -> Case:
     """A reproducible random case: n state dims, m action dims, M members, B initial states, horizon T.
 
     `hidden` and `activation` apply to all three networks unless overridden per network; `batch` is the
     per-member size b of the model-learning batch. Every normaliser has non-trivial means and stds and
-    every bias is non-zero, so a forgotten normalisation or bias shows. gamma, beta and eps_sigma are
-    drawn from the seed's stream unless given. The policy's output is tanh-scaled (out_mean, out_std:
+    every bias is non-zero, so a forgotten normalisation or bias shows. gamma, beta, eps_sigma and
+    squash_penalty are drawn from the seed's stream unless given. The policy's output is tanh-scaled (out_mean, out_std:
     centre and half-range of an action box), model and value outputs are identity. The Adam state is
     on the policy's keys: parameters = the policy's, with random gradient, moments and step >= 1.
     """
@@ -340,6 +347,8 @@ def random_case(
     case["adam/beta1"] = np.array(rng.uniform(0.8, 0.95))
     case["adam/beta2"] = np.array(rng.uniform(0.95, 0.9999))
     case["adam/eps"] = np.array(10.0 ** rng.uniform(-6, -3))
+    case["squash_penalty"] = np.array(rng.uniform(0.01, 1.0) if squash_penalty is None else squash_penalty,
+                                      dtype=np.float64)
     check_case(case)
     return case
 
@@ -349,7 +358,7 @@ def evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Every output of OUTPUT_KEYS for `case`, computed by dove_ref's own training functions.
 
     The value loss's target is the ucb of this case's rollout (same policy). In training,
-    `agent.policy_value_step` first takes the policy's Adam step on -dJ and then fits V to the ucb of a
+    `agent.policy_value_step` first takes the policy's Adam step on -(dJ - dP) and then fits V to the ucb of a
     second rollout under the *updated* policy: compose evaluate's pieces the same way to reproduce it.
     """
     check_case(case)
@@ -363,6 +372,9 @@ def evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     d_policy, d_s0 = ucb_rollout_backward(policy, model, value, rollout, cache)
     out.update({f"dJ/policy/{key}": d_policy[key] for key in trainable_keys(policy)})
     out["dJ/s0"] = d_s0
+    P, d_P = squash_penalty(policy, s0, float(case["squash_penalty"]))
+    out["P"] = np.asarray(P)
+    out.update({f"dP/policy/{key}": d_P[key] for key in trainable_keys(policy)})
     L_value, d_value = value_loss(value, s0, rollout.ucb)
     out["L_value"] = np.asarray(L_value)
     out.update({f"dL_value/value/{key}": d_value[key] for key in trainable_keys(value)})

@@ -59,12 +59,16 @@ def observation(state: np.ndarray) -> np.ndarray:
 
 
 def project_observation(obs: np.ndarray) -> np.ndarray:
-    """The valid observation (..., 3) nearest in angle to any [c, s, thdot] (..., 3): [cos, sin] of
-    atan2(s, c), thdot clipped to +-MAX_SPEED. For agents that perturb observations (DOVE's initial
-    conditions), which otherwise leave the unit circle that every real observation lies on."""
-    obs = np.asarray(obs, dtype=np.float64)
-    th = np.arctan2(obs[..., 1], obs[..., 0])
-    return np.stack([np.cos(th), np.sin(th), np.clip(obs[..., 2], -MAX_SPEED, MAX_SPEED)], axis=-1)
+    """[c, s, thdot] (..., 3) with (c, s) scaled onto the unit circle, where every real observation lies
+    ((0, 0) goes to (1, 0)); thdot is left as it is. For agents that perturb observations (DOVE's
+    initial conditions). (Clipping thdot to +-MAX_SPEED too was measured: it cost the sparse pendulum's
+    seed 0 its first reward within 9 episodes, so optimism about speeds beyond 8 rad/s is left in.)"""
+    obs = np.array(obs, dtype=np.float64)
+    r = np.hypot(obs[..., 0], obs[..., 1])
+    on_circle = r > 0
+    obs[..., 0] = np.where(on_circle, obs[..., 0] / np.where(on_circle, r, 1.0), 1.0)
+    obs[..., 1] = np.where(on_circle, obs[..., 1] / np.where(on_circle, r, 1.0), 0.0)
+    return obs
 
 
 def goal(state: np.ndarray) -> np.ndarray:

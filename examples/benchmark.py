@@ -41,6 +41,9 @@ Flags:
   --threads N         BLAS threads for NumPy (OPENBLAS/OMP/MKL_NUM_THREADS, set before NumPy is
                       imported) and torch.set_num_threads(N); default: the BLAS default (all cores)
   --parts P [P ...]   what to run (peak step model env; default all)
+  --keep-memory       keep freed memory in the process (glibc's mallopt, in NumPy's process and torch's):
+                      the same as MALLOC_TRIM_THRESHOLD_ / MALLOC_TOP_PAD_ / MALLOC_MMAP_THRESHOLD_ in
+                      the environment, so that large temporaries are not faulted in afresh each time
   --smoke             tiny sizes everywhere (a run of a few seconds, for the tests; numbers mean nothing)
 
 JSON: {"machine": {...}, "peak": {...}, "step": [one object per size], "model": [...], "env": [...]}.
@@ -67,6 +70,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--parts", nargs="+", default=["peak", "step", "model", "env"],
                    choices=["peak", "step", "model", "env"])
+    p.add_argument("--keep-memory", action="store_true")
     p.add_argument("--smoke", action="store_true")
     args = p.parse_args(argv)
     if args.repeats < 1 or args.warmup < 0:
@@ -257,10 +261,28 @@ def torch_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg
     return run, fresh
 
 
-def torch_worker(task: str, arg, repeats: int, warmup: int, threads: int) -> dict:
+def keep_freed_memory() -> bool:
+    """Ask glibc to keep freed memory in the process rather than return it to the OS (mallopt): freed
+    blocks up to 32 MiB are reused instead of unmapped and faulted in again. False if not glibc."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"))
+        mallopt = libc.mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD = -1, -2, -3  # malloc.h
+    settings = ((M_MMAP_THRESHOLD, 32 * 2**20), (M_TRIM_THRESHOLD, 2**31 - 1), (M_TOP_PAD, 2**30))
+    return all(mallopt(option, value) == 1 for option, value in settings)
+
+
+def torch_worker(task: str, arg, repeats: int, warmup: int, threads: int, keep_memory: bool = False) -> dict:
     """Runs in the child process: the torch peak ('peak', n) or step ('step', size dict) timing."""
     import torch
 
+    if keep_memory:
+        keep_freed_memory()
     torch.set_num_threads(threads)
     if task == "peak":
         g = torch.Generator().manual_seed(0)
@@ -287,16 +309,16 @@ def torch_worker(task: str, arg, repeats: int, warmup: int, threads: int) -> dic
 class TorchProcess:
     """One spawned child process that imports torch and times there (see torch_worker)."""
 
-    def __init__(self, threads: int):
+    def __init__(self, threads: int, keep_memory: bool = False):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        self.threads = threads
+        self.threads, self.keep_memory = threads, keep_memory
         self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
 
     def run(self, task: str, arg, repeats: int, warmup: int) -> dict:
         time.sleep(0.3)  # let this process's BLAS threads stop spinning
-        return self.pool.submit(torch_worker, task, arg, repeats, warmup, self.threads).result()
+        return self.pool.submit(torch_worker, task, arg, repeats, warmup, self.threads, self.keep_memory).result()
 
     def close(self) -> None:
         self.pool.shutdown()
@@ -465,12 +487,13 @@ def main(args: argparse.Namespace) -> dict:
     import importlib.util
 
     results: dict = {"machine": machine_info(), "peak": None, "step": [], "model": [], "env": []}
+    results["machine"]["keep_memory"] = keep_freed_memory() if args.keep_memory else False
     torch_proc = None
     if not args.no_torch and ("step" in args.parts or "peak" in args.parts):
         if importlib.util.find_spec("torch") is None:
             print("torch is not importable: skipping the PyTorch comparison", file=sys.stderr)
         else:
-            torch_proc = TorchProcess(args.threads or blas_threads(results["machine"]))
+            torch_proc = TorchProcess(args.threads or blas_threads(results["machine"]), args.keep_memory)
     try:
         run_parts(args, results, torch_proc)
     finally:

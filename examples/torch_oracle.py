@@ -59,12 +59,16 @@ class Net:
         self.g_out = ACTIVATIONS[str(case[f"{name}/output_activation"])]
         self.layers = layers
 
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+    def pre_output(self, x: torch.Tensor) -> torch.Tensor:
+        """z_k: the last layer's pre-activation."""
         h = (x - self.in_mean) / self.in_std
-        for i in range(self.layers):
-            z = h @ self.params[f"W{i}"] + self.params[f"b{i}"]
-            h = self.f(z) if i < self.layers - 1 else self.g_out(z)
-        return self.out_mean + self.out_std * h
+        for i in range(self.layers - 1):
+            h = self.f(h @ self.params[f"W{i}"] + self.params[f"b{i}"])
+        k = self.layers - 1
+        return h @ self.params[f"W{k}"] + self.params[f"b{k}"]
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        return self.out_mean + self.out_std * self.g_out(self.pre_output(x))
 
 
 def torch_evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -93,6 +97,12 @@ def torch_evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     grads = torch.autograd.grad(J, [*policy.params.values(), s0])
     out.update({f"dJ/policy/{key}": g for key, g in zip(policy.keys, grads)})
     out["dJ/s0"] = grads[-1]
+
+    # the squash penalty on the policy's pre-tanh output at s0 (ours, not the paper's)
+    P = float(case["squash_penalty"]) * (policy.pre_output(s0.detach()) ** 2).mean()
+    out["P"] = P
+    grads = torch.autograd.grad(P, list(policy.params.values()))
+    out.update({f"dP/policy/{key}": g for key, g in zip(policy.keys, grads)})
 
     # value loss, eq. (6): the target ucb held fixed
     L_value = ((value(s0)[:, 0] - ucb.detach()) ** 2).mean()

@@ -236,9 +236,9 @@ def test_float32_max_observation_bounds_do_not_blow_up_the_initial_conditions():
 
 
 def test_initial_conditions_stay_in_the_observation_box_and_are_projected():
-    """Perturbed initial conditions are clipped to the bounded observation dimensions, and then mapped
-    by `project_states`: for the pendulum onto the unit circle that every real observation lies on
-    (unprojected, perturb_scale = 2 puts most of them off it, where the models never get data)."""
+    """Perturbed initial conditions are clipped to the bounded observation dimensions, or mapped by
+    `project_states` when given: for the pendulum onto the unit circle that every real observation lies
+    on (unprojected, perturb_scale = 2 puts most of them off it, where the models never get data)."""
     from dove_envs.sparse_pendulum import project_observation
 
     env = gym.make("dove_envs/SparsePendulum-v0")
@@ -251,7 +251,9 @@ def test_initial_conditions_stay_in_the_observation_box_and_are_projected():
         agent.memory = agent.memory.add(states, rng.uniform(-2, 2, (50, 1)), states, np.zeros(50))
         s0 = agent.initial_states()
         assert s0.shape == (cfg.batch_size, 3)
-        assert np.all(np.abs(s0[:, :2]) <= 1.0) and np.all(np.abs(s0[:, 2]) <= 8.0)
+        assert np.all(np.abs(s0[:, :2]) <= 1.0)
+        if project is None:  # the Box bounds thdot to +-8; the pendulum's projection leaves it alone
+            assert np.all(np.abs(s0[:, 2]) <= 8.0)
         radius = np.hypot(s0[:, 0], s0[:, 1])
         if project is None:
             assert np.abs(radius - 1.0).max() > 0.1  # the test can see an unprojected batch

@@ -170,5 +170,5 @@ def test_project_observation_keeps_valid_observations_and_maps_others_onto_the_c
     off = valid * np.concatenate([scale, scale, 2 * np.ones((1000, 1))], axis=1)  # off the circle, thdot x2
     projected = sp.project_observation(off)
     np.testing.assert_allclose(projected[:, :2], valid[:, :2], rtol=0, atol=1e-15)  # same angle
-    np.testing.assert_array_equal(projected[:, 2], np.clip(2 * thdot, -8.0, 8.0))
-    assert sp.project_observation(np.zeros((2, 4, 3))).shape == (2, 4, 3)
+    np.testing.assert_array_equal(projected[:, 2], 2 * thdot)  # speeds are left alone
+    np.testing.assert_array_equal(sp.project_observation(np.zeros((2, 4, 3))), np.tile([1.0, 0.0, 0.0], (2, 4, 1)))

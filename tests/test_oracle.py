@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from dove_ref import oracle
-from dove_ref.mlp import forward, trainable_keys
+from dove_ref.mlp import ACTIVATIONS, forward, n_layers, trainable_keys
 from dove_ref.rollout import ucb_rollout
 from tests.gradcheck import assert_grad_close, numerical_param_vjp
 
@@ -202,6 +202,25 @@ def test_dJ_matches_finite_differences(case):
 
 
 @given(case=cases())
+def test_P_and_dP_match_the_readme_formula_and_finite_differences(case):
+    out = oracle.evaluate(case)
+
+    def P_of(c: oracle.Case) -> float:  # the README's formula: z_k from the network equations
+        policy = oracle.net_params(c, "policy")
+        k = n_layers(policy) - 1
+        h = (c["s0"] - policy["in_mean"]) / policy["in_std"]
+        f = ACTIVATIONS[str(policy["hidden_activation"])].f
+        for i in range(k):
+            h = f(h @ policy[f"W{i}"] + policy[f"b{i}"])
+        z = h @ policy[f"W{k}"] + policy[f"b{k}"]
+        return float(c["squash_penalty"] * np.mean(z**2))
+
+    assert P_of(case) == pytest.approx(float(out["P"]), rel=1e-12)
+    for key in trainable_keys(oracle.net_params(case, "policy")):
+        assert_gradient(P_of, case, f"policy/{key}", out[f"dP/policy/{key}"])
+
+
+@given(case=cases())
 def test_dL_value_matches_finite_differences_with_the_target_fixed(case):
     out = oracle.evaluate(case)
     target = out["ucb"]  # held fixed: perturbing value weights must not move it
@@ -312,7 +331,7 @@ def test_cli_runs_as_a_module(tmp_path):
     cmd = [sys.executable, "-m", "dove_ref.oracle", "export", "--seed", "1", "--out", str(out), "--T", "1"]
     result = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert result.returncode == 0, result.stderr
-    assert out.exists() and "format_version 1" in result.stdout
+    assert out.exists() and f"format_version {oracle.FORMAT_VERSION}" in result.stdout
 
 
 # --- golden cases -----------------------------------------------------------------------------------------
