@@ -46,8 +46,9 @@ class Config:
     """Initial states per batch (the B of array shapes s0 (B, n)), sampled from memory (Algorithm 1)."""
     perturb_scale: float = 2.0
     """Initial conditions: s0 = s + perturb_scale * spread * N(0, 1), s from memory (Algorithm 1), then
-    clipped to the observation Box and projected onto valid observations (DOVE.initial_states). Ours:
-    with 1.0 the sparse pendulum found no reward in 2 of 5 seeds in 8 episodes; with 2.0, all 5 by episode 5."""
+    projected onto valid observations if the task has a projection, else clipped to the observation Box
+    (DOVE.initial_states). Ours: on the sparse pendulum (squash_penalty 0.01, no projection) 1.0 left
+    seeds 1 and 4 without reward for 8 episodes; 2.0 found it in all 5 seeds by episode 4."""
     perturb_floor: float = 0.05
     """spread = max(std(memory), perturb_floor * observation scale), so a memory of one state at rest
     still gives initial conditions around it (observation scale: half the Box range, or 1 if infinite)."""

@@ -6,7 +6,8 @@
 
 All three are `mlp` records. The policy and value normalise their input by the observation scale (half
 the Box range, 1 where unbounded), which is fixed; the model's normalisers are refitted from memory
-every episode (see `ensemble.refit_normalizers`).
+every episode (see `ensemble.refit_normalizers`). `squash_penalty` is the one term of the policy step
+that is ours, not the paper's: a penalty on the policy's pre-tanh output (Config.squash_penalty).
 """
 
 from __future__ import annotations

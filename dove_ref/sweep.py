@@ -17,6 +17,8 @@ import dataclasses
 import json
 import multiprocessing
 import os
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -33,6 +35,19 @@ def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) 
     cfg = type(task.config)(**values)
     resume = (Path(out) / "checkpoint.npz").exists()
     return run(task, cfg, Path(out), variant=variant, resume=resume, quiet=True)
+
+
+def _stop_with(parent: int) -> None:
+    """Worker initializer: exit when the sweep process that started this worker is gone. Without it,
+    a sweep stopped by a signal (kill, a scheduler's timeout) leaves its workers running, still writing
+    their run directories. Exiting mid-episode loses nothing: checkpoints are written atomically."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def is_finished(run_dir: Path) -> bool:
@@ -60,7 +75,8 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
             os.environ.setdefault(name, "1")
         # spawned, not forked: a forked worker keeps the parent's BLAS threads, whatever the variables say
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
+                                 initializer=_stop_with, initargs=(os.getpid(),)) as pool:
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 print(f"# done {v} seed {s}: first_reward_episode={summary['first_reward_episode']} "
                       f"final_return={summary['returns'][-1]:.4g}", flush=True)

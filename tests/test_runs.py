@@ -2,8 +2,11 @@
 
 import dataclasses
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -99,3 +102,61 @@ def test_the_example_script_runs_and_prints_one_line_per_episode(tmp_path):
     assert [line.split()[0] for line in lines] == ["episode=1", "episode=2"]
     assert "goal_steps=" in lines[0] and "seconds=" in lines[0]
     assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 2
+
+
+def test_the_mujoco_example_runs_reacher_v5(tmp_path):
+    """Through the `mujoco` extra; also guards against a script that shadows the mujoco package (a file
+    examples/mujoco.py did: the script's directory comes first on sys.path)."""
+    pytest.importorskip("mujoco", reason="mujoco is not installed (pip install -e '.[mujoco]')")
+    flags = ["reacher_mujoco", "--episodes", "1", "--B", "2", "--model_steps", "3", "--model_hidden", "8",
+             "--policy_hidden", "8", "--value_hidden", "8", "--batch_size", "8", "--out", str(tmp_path)]
+    subprocess.run([sys.executable, str(ROOT / "examples" / "mujoco_tasks.py"), *flags],
+                   capture_output=True, text=True, check=True, cwd=tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["episodes"] == 1 and summary["env_id"] == "Reacher-v5"
+
+
+def test_random_baseline_prints_a_line_per_seed():
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "random_baseline.py"), "sparse_pendulum",
+                          "--episodes", "2", "--seeds", "0", "1"], capture_output=True, text=True, check=True).stdout
+    lines = out.splitlines()
+    assert len(lines) == 2 and all("policy=random" in line and "mean_return=" in line for line in lines)
+
+
+def _children(pid: int) -> list[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(c) for c in path.read_text().split()] if path.exists() else []
+
+
+def _alive(pid: int) -> bool:
+    status = Path(f"/proc/{pid}/status")
+    return status.exists() and "\nState:\tZ" not in status.read_text()
+
+
+def test_workers_of_a_killed_sweep_stop(tmp_path):
+    """A sweep stopped by SIGTERM (not Ctrl-C, which reaches the whole process group) takes its
+    workers with it, instead of leaving them running and writing into the run directories."""
+    if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
+        pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
+    tiny = [f"{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
+    cmd = [sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
+           "--episodes", "500", "--workers", "1", "--out", str(tmp_path), "--set", *tiny]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
+    deadline = time.monotonic() + 120
+    while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
+        assert time.monotonic() < deadline and proc.poll() is None, "the sweep never got going"
+        time.sleep(0.2)
+    workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    assert workers, "no worker process found"
+    proc.terminate()
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 15
+    try:
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "the sweep's workers outlived it"
+    finally:  # a failing run must not leave them behind
+        for w in workers:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)

@@ -1,0 +1,21 @@
+"""DOVE on MuJoCo's Reacher-v5, Hopper-v5 or HalfCheetah-v5 (the paper's benchmark tasks, section 7.2).
+
+Needs the optional extra: pip install -e ".[mujoco]". (Not named mujoco.py: a script's directory comes
+first on sys.path, and a file of that name would shadow the mujoco package that gymnasium imports.)
+
+    python examples/mujoco_tasks.py reacher_mujoco                # 100 episodes of Reacher-v5 (5,000 steps)
+    python examples/mujoco_tasks.py hopper_mujoco --episodes 20
+    python examples/mujoco_tasks.py half_cheetah_mujoco --variant dve
+"""
+
+import sys
+
+from dove_ref.runs import main
+from dove_ref.tasks import TASKS
+
+MUJOCO_TASKS = ["reacher_mujoco", "hopper_mujoco", "half_cheetah_mujoco"]
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2 or sys.argv[1] not in MUJOCO_TASKS:
+        sys.exit(f"usage: python examples/mujoco_tasks.py {{{','.join(MUJOCO_TASKS)}}} [flags]")
+    main(TASKS[sys.argv[1]], sys.argv[2:])
