@@ -4,8 +4,9 @@
         run the deterministic policy for N steps, add the transitions to memory D      (online)
         train the M particles on D                                        eq. (1)      ensemble.py
         for b in 1..B:
-            s0 <- states of D, perturbed locally                                       memory.py
+            s0 <- states of D, perturbed locally, projected or clipped                 memory.py
             policy step: ascend J = mean(mu + beta sigma) by BPTT       eqs. (2)-(5)   rollout.py
+                         (minus our squash penalty P on the pre-tanh output)           networks.py
             value step: roll out again under the new policy, fit V to ucb   eq. (6)    value.py
 
 The policy is deterministic and never noisy: exploration comes from optimism (beta > 0) alone.
@@ -39,7 +40,8 @@ def policy_value_step(
 ) -> tuple[tuple[Params, Params, AdamState, AdamState], tuple[float, float, float]]:
     """One iteration of Algorithm 1's inner loop on initial states s0 (B, n), eq. (6).
 
-    Policy step: ascend J = mean(ucb) by BPTT through the ensemble rollout (eqs. 2-5).
+    Policy step: ascend J = mean(ucb) by BPTT through the ensemble rollout (eqs. 2-5), minus the squash
+    penalty P of `networks.squash_penalty` (ours, Config.squash_penalty; skipped when it is 0).
     Value step: roll out again under the updated policy and descend mean((V(s0) - ucb)^2), ucb fixed.
     Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, value loss).
     """
