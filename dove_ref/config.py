@@ -25,8 +25,9 @@ def _is_int(value: object) -> bool:
 @dataclass(frozen=True)
 class Config:
     # --- Algorithm 1 -------------------------------------------------------------------------------
-    K: int = 20
-    """Episodes (Algorithm 1, outer loop). Ours: 20, about the prototype's budget on the sparse pendulum."""
+    K: int = 21
+    """Episodes (Algorithm 1, outer loop). Ours: on the sparse pendulum (seeds 0-4) the last seed to
+    swing up and hold (seed 0) does from episode 21 on; at K = 20 it ended at 42 of 200 goal steps."""
     N: int | None = None
     """Environment steps per episode (Algorithm 1); None runs until the env ends the episode."""
     B: int = 100

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SEED, EPISODES = 1, 3  # README: seed 1's DOVE run reaches the goal in episode 3, its DVE run never in 20
+SEED, EPISODES = 1, 3  # README: seed 1's DOVE run reaches the goal in episode 3, its DVE run never in 25
 
 
 def test_dove_finds_the_sparse_reward_from_rest_and_dve_does_not(tmp_path):
