@@ -40,7 +40,7 @@ def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) 
 def _stop_with(parent: int) -> None:
     """Worker initializer: exit when the sweep process that started this worker is gone. Without it,
     a sweep stopped by a signal (kill, a scheduler's timeout) leaves its workers running, still writing
-    their run directories. Exiting mid-episode loses nothing: checkpoints are written atomically."""
+    their run directories. Exiting mid-episode loses only that episode: checkpoints are written atomically."""
 
     def watch() -> None:
         while os.getppid() == parent:
