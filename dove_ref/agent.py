@@ -21,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_init, adam_step
-from dove_ref.checks import UNBOUNDED, action_box, as_f64, box_space, check_loss, observation_scale
+from dove_ref.checks import action_box, as_f64, box_space, check_loss, observation_bounds, observation_scale
 from dove_ref.config import Config
 from dove_ref.ensemble import fit_model
 from dove_ref.memory import Memory, initial_states
@@ -95,9 +95,7 @@ class DOVE:
         self.target_floor = np.append(cfg.target_std_floor * self.obs_scale, cfg.reward_std_floor)
         self.start_floor = cfg.perturb_floor * self.obs_scale
         self.project_states = project_states
-        low, high = self.observation_space.low.astype(np.float64), self.observation_space.high.astype(np.float64)
-        self.obs_low = np.where(np.abs(low) <= UNBOUNDED, low, -np.inf)
-        self.obs_high = np.where(np.abs(high) <= UNBOUNDED, high, np.inf)
+        self.obs_low, self.obs_high = observation_bounds(observation_space)
 
     def act(self, obs: object) -> np.ndarray:
         """The deterministic action pi(obs): obs (n,) -> (m,), or (B, n) -> (B, m), float64."""

@@ -79,3 +79,10 @@ def observation_scale(space: object) -> np.ndarray:
     box = box_space(space, "observation_space")
     half = (box.high.astype(np.float64) - box.low.astype(np.float64)) / 2.0
     return np.where(np.isfinite(half) & (half > 0) & (half <= UNBOUNDED), half, 1.0)
+
+
+def observation_bounds(space: object) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of an observation Box as float64 (n,) arrays, with bounds beyond UNBOUNDED as -inf/inf."""
+    box = box_space(space, "observation_space")
+    low, high = box.low.astype(np.float64), box.high.astype(np.float64)
+    return np.where(np.abs(low) <= UNBOUNDED, low, -np.inf), np.where(np.abs(high) <= UNBOUNDED, high, np.inf)
