@@ -15,8 +15,10 @@ actions lie in the box by construction; the models and the value function use th
 A single network accepts x of shape (..., d_in); an ensemble takes x of shape (M, B, d_in).
 
 Speed (see "elementwise work" at the end): the matrix products are stacked `np.matmul` calls (BLAS);
-the bias, the activation and its derivative are applied in place, on cache-sized blocks. This gives
-the same bits as the whole-array expressions, which remain the definitions.
+the bias, the activation and its derivative are applied in place, on cache-sized blocks, each
+activation written over its pre-activation; the cache keeps only what the derivative needs
+(`activations.Activation.keep`: nothing for tanh, s(z) for swish). This gives the same bits as the
+whole-array expressions, which remain the definitions.
 """
 
 from __future__ import annotations
@@ -27,84 +29,19 @@ from typing import NamedTuple
 
 import numpy as np
 
+from dove_ref.activations import ACTIVATIONS, Activation, Scratch
 from dove_ref.normalizer import normalize_backward, normalize_forward
 
 Params = dict[str, np.ndarray]
 
 
-def _sigmoid(z: np.ndarray) -> np.ndarray:
-    # accurate in both tails; exp(-z) overflowing to inf for z < -709 correctly gives 0
-    with np.errstate(over="ignore"):
-        return 1.0 / (1.0 + np.exp(-z))
-
-
-def _sigmoid_into(z: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """`_sigmoid(z)` with the same arithmetic, written into `out` (which may be z)."""
-    with np.errstate(over="ignore"):
-        np.negative(z, out=out)
-        np.exp(out, out=out)
-        out += 1.0
-        return np.divide(1.0, out, out=out)
-
-
-Scratch = tuple[np.ndarray, np.ndarray]
-"""Two arrays shaped like a block, for the in-place derivatives' intermediate results."""
-
-
-class Activation(NamedTuple):
-    """An elementwise function and its derivative, written in terms of its input z and output y.
-
-    f and df define the activation. The optional in-place versions do the same arithmetic, on the
-    blocks of `forward` and `backward` (see "elementwise work" below), without temporaries:
-    f_into(z, y, tmp) sets y = f(z) (y may be z); vjp_into(z, y, dh, tmp) sets dh *= df(z, y); tmp
-    is scratch.
-    """
-
-    f: Callable[[np.ndarray], np.ndarray]
-    df: Callable[[np.ndarray, np.ndarray], np.ndarray]
-    f_into: Callable[[np.ndarray, np.ndarray, Scratch], None] | None = None
-    vjp_into: Callable[[np.ndarray, np.ndarray, np.ndarray, Scratch], None] | None = None
-
-
-def _tanh_into(z: np.ndarray, y: np.ndarray, tmp: Scratch) -> None:
-    np.tanh(z, out=y)
-
-
-def _tanh_vjp_into(z: np.ndarray, y: np.ndarray, dh: np.ndarray, tmp: Scratch) -> None:
-    d = np.multiply(y, y, out=tmp[0])
-    np.subtract(1.0, d, out=d)  # 1 - y y
-    dh *= d
-
-
-def _swish_into(z: np.ndarray, y: np.ndarray, tmp: Scratch) -> None:
-    np.multiply(z, _sigmoid_into(z, out=tmp[0]), out=y)  # z s(z)
-
-
-def _swish_vjp_into(z: np.ndarray, y: np.ndarray, dh: np.ndarray, tmp: Scratch) -> None:
-    s = _sigmoid_into(z, out=tmp[0])
-    d = np.subtract(1.0, s, out=tmp[1])
-    d *= y
-    d += s  # s + y (1 - s)
-    dh *= d
-
-
-ACTIVATIONS: dict[str, Activation] = {
-    "tanh": Activation(np.tanh, lambda z, y: 1.0 - y * y, _tanh_into, _tanh_vjp_into),
-    # swish / SiLU: y = z s(z), y' = s + y (1 - s)
-    "swish": Activation(
-        lambda z: z * _sigmoid(z), lambda z, y: (s := _sigmoid(z)) + y * (1.0 - s), _swish_into, _swish_vjp_into
-    ),
-    "softplus": Activation(lambda z: np.logaddexp(0.0, z), lambda z, y: _sigmoid(z)),
-    "relu": Activation(lambda z: np.maximum(z, 0.0), lambda z, y: (z > 0.0).astype(np.float64)),
-    "identity": Activation(lambda z: z, lambda z, y: np.ones_like(z)),
-}
-
-
 class MLPCache(NamedTuple):
-    """What backward needs: each layer's input (inputs[0] is the normalised x), pre-activation, output."""
+    """What backward needs: each layer's input (inputs[0] is the normalised x, inputs[i + 1] layer i's
+    activation), what each layer's activation keeps of its pre-activation (`Activation.keep`, None for
+    tanh and the identity), and the last layer's activation."""
 
     inputs: tuple[np.ndarray, ...]
-    pre: tuple[np.ndarray, ...]
+    kept: tuple[np.ndarray | None, ...]
     out: np.ndarray
 
 
@@ -188,16 +125,17 @@ def _forward(params: Params, x: np.ndarray, *, keep_cache: bool) -> tuple[np.nda
     hidden_name, output_name = activation_names(params)
     k = n_layers(params) - 1
     h = normalize_forward(x, params["in_mean"], params["in_std"])
-    inputs, pre = [], []
+    inputs, kept = [], []
     for i in range(k + 1):
-        z = np.matmul(h, params[f"W{i}"])  # + b: added block by block, with the activation
+        act = ACTIVATIONS[output_name if i == k else hidden_name]
         if keep_cache:
             inputs.append(h)
-            pre.append(z)
-        act = ACTIVATIONS[output_name if i == k else hidden_name]
-        h = _bias_activation(z, params[f"b{i}"], act, in_place=not keep_cache)
+        z = np.matmul(h, params[f"W{i}"])  # + b: added block by block, with the activation
+        kept_i = np.empty_like(z) if keep_cache and act.keeps() else None
+        h = _bias_activation(z, params[f"b{i}"], act, kept_i)  # h is z's array, overwritten
+        kept.append(kept_i)
     y = params["out_mean"] + params["out_std"] * h
-    return y, MLPCache(inputs=tuple(inputs), pre=tuple(pre), out=h) if keep_cache else None
+    return y, MLPCache(inputs=tuple(inputs), kept=tuple(kept), out=h) if keep_cache else None
 
 
 def _weight_grad(x: np.ndarray, dz: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -237,7 +175,7 @@ def _backward(
     for i in range(k, -1, -1):
         act = ACTIVATIONS[output_name if i == k else hidden_name]
         y_i = cache.out if i == k else cache.inputs[i + 1]
-        dz = _activation_vjp(cache.pre[i], y_i, dh, act)  # in place: dh is this function's own array
+        dz = _activation_vjp(cache.kept[i], y_i, dh, act)  # in place: dh is this function's own array
         W = params[f"W{i}"]
         if param_grads:
             grads[f"W{i}"] = _weight_grad(cache.inputs[i], dz, W)
@@ -270,35 +208,41 @@ def _as_lrd(a: np.ndarray, L: int) -> np.ndarray:
     return a.reshape(L, -1, a.shape[-1])
 
 
-def _bias_activation(z: np.ndarray, b: np.ndarray, act: Activation, *, in_place: bool) -> np.ndarray:
-    """z += b in place (so that z = x @ W + b), and return y = g(z), written over z if `in_place`.
-    z is C-contiguous."""
+def _bias_activation(z: np.ndarray, b: np.ndarray, act: Activation, kept: np.ndarray | None) -> np.ndarray:
+    """z += b in place (so that z = x @ W + b), then y = g(z) written over z, and `kept` (z's shape, or
+    None) filled with act.keep(z). Returns y (z's array). z is C-contiguous."""
     L = b.shape[0] if b.ndim == 3 else 1  # ensemble: one bias (1, d) per member
-    y = z if in_place else np.empty_like(z)
-    z3, b3, y3 = _as_lrd(z, L), b.reshape(L, 1, -1), _as_lrd(y, L)
+    z3, b3 = _as_lrd(z, L), b.reshape(L, 1, -1)
+    k3 = None if kept is None else _as_lrd(kept, L)
 
     def block(l: int, rows: slice, tmp: Scratch) -> None:
-        zb, yb = z3[l, rows], y3[l, rows]
+        zb, kb = z3[l, rows], None if k3 is None else k3[l, rows]
         zb += b3[l]
         if act.f_into is not None:
-            act.f_into(zb, yb, tmp)
+            act.f_into(zb, kb, tmp)
         else:
-            yb[...] = act.f(zb)
+            if kb is not None:
+                kb[...] = act.keep(zb)
+            zb[...] = act.f(zb)
 
     _for_blocks(block, z3.shape)
-    return y
+    return z
 
 
-def _activation_vjp(z: np.ndarray, y: np.ndarray, dh: np.ndarray, act: Activation) -> np.ndarray:
-    """dh *= g'(z) in place (so that dh = dz = dh * df(z, y)), and return it. dh is C-contiguous."""
-    z3, y3, dh3 = _as_lrd(z, 1), _as_lrd(y, 1), _as_lrd(dh, 1)
+def _activation_vjp(kept: np.ndarray | None, y: np.ndarray, dh: np.ndarray, act: Activation) -> np.ndarray:
+    """dh *= g'(z) in place, from what the cache kept (so that dh = dz = dh * df(z, y)), and return it.
+    dh is C-contiguous."""
+    y3, dh3 = _as_lrd(y, 1), _as_lrd(dh, 1)
+    k3 = None if kept is None else _as_lrd(kept, 1)
 
     def block(l: int, rows: slice, tmp: Scratch) -> None:
-        zb, yb, db = z3[l, rows], y3[l, rows], dh3[l, rows]
+        yb, db, kb = y3[l, rows], dh3[l, rows], None if k3 is None else k3[l, rows]
         if act.vjp_into is not None:
-            act.vjp_into(zb, yb, db, tmp)
+            act.vjp_into(kb, yb, db, tmp)
+        elif act.grad is not None:
+            db *= act.grad(kb, yb)
         else:
-            db *= act.df(zb, yb)
+            db *= act.df(kb, yb)
 
     _for_blocks(block, dh3.shape)
     return dh

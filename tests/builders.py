@@ -73,7 +73,7 @@ def random_networks(
 
 def relu_signs(pairs: list[tuple[MLPCache, str]]) -> np.ndarray:
     """Signs (z > 0) of every hidden pre-activation of the (cache, hidden activation) pairs that use relu."""
-    parts = [(z > 0.0).ravel() for cache, act in pairs if act == "relu" for z in cache.pre[:-1]]
+    parts = [(z > 0.0).ravel() for cache, act in pairs if act == "relu" for z in cache.kept[:-1]]
     return np.concatenate(parts) if parts else np.zeros(0, bool)
 
 

@@ -140,8 +140,11 @@ def test_fast_forward_and_backward_are_bit_identical_to_the_definitions(hidden, 
     y, cache = mlp.forward(params, x)
     y_ref, cache_ref = reference_forward(params, x)
     assert np.array_equal(y, y_ref)
-    for ours, theirs in zip((cache.inputs, cache.pre, (cache.out,)), (cache_ref[0], cache_ref[1], (cache_ref[2],))):
-        assert all(np.array_equal(a, b) for a, b in zip(ours, theirs, strict=True))
+    assert all(np.array_equal(a, b) for a, b in zip(cache.inputs, cache_ref[0], strict=True))
+    assert np.array_equal(cache.out, cache_ref[2])
+    acts = [mlp.ACTIVATIONS[name] for name in [hidden] * (len(cache.kept) - 1) + ["tanh"]]
+    for kept, z, act in zip(cache.kept, cache_ref[1], acts, strict=True):  # what backward keeps of z
+        assert (kept is None) if not act.keeps() else np.array_equal(kept, act.keep(z))
     dy = rng.standard_normal(y.shape)
     dy_before = dy.copy()
     grads, dx = mlp.backward(params, cache, dy)
