@@ -174,9 +174,32 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
     return summary
 
 
+def keep_freed_memory() -> bool:
+    """Ask glibc (mallopt) to keep freed memory in this process instead of returning it to the OS, for
+    the process's lifetime; False where that is not possible (not glibc). Process-wide, so only the
+    owner of a process calls it: `main` (every example) and the workers of a local sweep do, the
+    library on import does not. Same numbers, less time: a policy step allocates its rollout's caches
+    afresh (up to 1.5 GB at the benchmark's humanoid size), and memory returned to the OS is zeroed
+    by the kernel when faulted in again, which cost 10-30% of a step (see the README's Benchmark).
+    The same as MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=2147483647
+    MALLOC_TOP_PAD_=1073741824 in the environment."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        mallopt = ctypes.CDLL(ctypes.util.find_library("c")).mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD = -1, -2, -3  # malloc.h
+    settings = ((M_MMAP_THRESHOLD, 32 * 2**20), (M_TRIM_THRESHOLD, 2**31 - 1), (M_TOP_PAD, 2**30))
+    return all(mallopt(option, value) == 1 for option, value in settings)
+
+
 def main(task: Task, argv: list[str] | None = None) -> dict:
-    """Parse the command line and run; the body of every example script."""
+    """Parse the command line and run; the body of every example script (it keeps freed memory in the
+    process, see `keep_freed_memory`)."""
     args = build_parser(task).parse_args(argv)
+    keep_freed_memory()
     cfg = config_from_args(task, args)
     out = args.out or default_run_dir(task, args.variant, cfg)
     summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume, quiet=args.quiet)

@@ -22,7 +22,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from dove_ref.runs import VARIANTS, run
+from dove_ref.runs import VARIANTS, keep_freed_memory, run
 from dove_ref.tasks import TASKS
 
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -37,8 +37,15 @@ def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) 
     return run(task, cfg, Path(out), variant=variant, resume=resume, quiet=True)
 
 
+def _init_worker(parent: int) -> None:
+    """Initializer of a local sweep's workers: keep freed memory (runs.keep_freed_memory) and exit with
+    the sweep (_stop_with)."""
+    keep_freed_memory()
+    _stop_with(parent)
+
+
 def _stop_with(parent: int) -> None:
-    """Worker initializer: exit when the sweep process that started this worker is gone. Without it,
+    """Exit when the sweep process that started this worker is gone. Without it,
     a sweep stopped by a signal (kill, a scheduler's timeout) leaves its workers running, still writing
     their run directories. Exiting mid-episode loses only that episode: checkpoints are written atomically."""
 
@@ -76,7 +83,7 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
         # spawned, not forked: a forked worker keeps the parent's BLAS threads, whatever the variables say
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
-                                 initializer=_stop_with, initargs=(os.getpid(),)) as pool:
+                                 initializer=_init_worker, initargs=(os.getpid(),)) as pool:
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 print(f"# done {v} seed {s}: first_reward_episode={summary['first_reward_episode']} "
                       f"final_return={summary['returns'][-1]:.4g}", flush=True)

@@ -41,9 +41,9 @@ Flags:
   --threads N         BLAS threads for NumPy (OPENBLAS/OMP/MKL_NUM_THREADS, set before NumPy is
                       imported) and torch.set_num_threads(N); default: the BLAS default (all cores)
   --parts P [P ...]   what to run (peak step model env; default all)
-  --keep-memory       keep freed memory in the process (glibc's mallopt, in NumPy's process and torch's):
-                      the same as MALLOC_TRIM_THRESHOLD_ / MALLOC_TOP_PAD_ / MALLOC_MMAP_THRESHOLD_ in
-                      the environment, so that large temporaries are not faulted in afresh each time
+  --no-keep-memory    leave glibc's defaults alone. By default both processes (NumPy's and torch's)
+                      keep freed memory, as every example does (`dove_ref.runs.keep_freed_memory`,
+                      glibc's mallopt), so that large temporaries are not faulted in afresh each time
   --smoke             tiny sizes everywhere (a run of a few seconds, for the tests; numbers mean nothing)
 
 JSON: {"machine": {...}, "peak": {...}, "step": [one object per size], "model": [...], "env": [...]}.
@@ -70,7 +70,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--parts", nargs="+", default=["peak", "step", "model", "env"],
                    choices=["peak", "step", "model", "env"])
-    p.add_argument("--keep-memory", action="store_true")
+    p.add_argument("--keep-memory", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--smoke", action="store_true")
     args = p.parse_args(argv)
     if args.repeats < 1 or args.warmup < 0:
@@ -99,6 +99,7 @@ from dove_ref.ensemble import fit_model  # noqa: E402
 from dove_ref.memory import Memory  # noqa: E402
 from dove_ref.mlp import Params, trainable_keys  # noqa: E402
 from dove_ref.networks import init_model, init_policy, init_value  # noqa: E402
+from dove_ref.runs import keep_freed_memory  # noqa: E402
 
 STEP_SIZES = {
     "pendulum": {"n": 3, "m": 1, "H": 64, "M": 5, "B": 256, "T": 10},
@@ -259,22 +260,6 @@ def torch_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg
         return J.item(), sigma.mean().item(), loss.item()
 
     return run, fresh
-
-
-def keep_freed_memory() -> bool:
-    """Ask glibc to keep freed memory in the process rather than return it to the OS (mallopt): freed
-    blocks up to 32 MiB are reused instead of unmapped and faulted in again. False if not glibc."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c"))
-        mallopt = libc.mallopt
-    except (OSError, AttributeError, TypeError):
-        return False
-    M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD = -1, -2, -3  # malloc.h
-    settings = ((M_MMAP_THRESHOLD, 32 * 2**20), (M_TRIM_THRESHOLD, 2**31 - 1), (M_TOP_PAD, 2**30))
-    return all(mallopt(option, value) == 1 for option, value in settings)
 
 
 def torch_worker(task: str, arg, repeats: int, warmup: int, threads: int, keep_memory: bool = False) -> dict:

@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import os
+import platform
 import signal
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import pytest
 
 from dove_ref import Config
 from dove_ref.checkpoint import load_checkpoint
-from dove_ref.runs import Task, run
+from dove_ref.runs import Task, keep_freed_memory, run
 from dove_ref.sweep import sweep
 from dove_ref.tasks import TASKS
 
@@ -160,3 +161,8 @@ def test_workers_of_a_killed_sweep_stop(tmp_path):
         for w in workers:
             if _alive(w):
                 os.kill(w, signal.SIGKILL)
+
+
+def test_keep_freed_memory_takes_effect_under_glibc():
+    """The examples' mallopt call (runs.keep_freed_memory) works where glibc is the C library."""
+    assert keep_freed_memory() is (platform.libc_ver()[0] == "glibc")
