@@ -50,17 +50,16 @@ class Activation(NamedTuple):
     """An elementwise function y = f(z) and its derivative df(z, y): these two define the activation.
 
     Backward needs df, but not always z: tanh's derivative is a function of y alone, swish's of y and
-    s(z). `keep(z)` is what the cache keeps of z besides y (None: nothing; by default z itself) and
-    `grad(kept, y)` gives df from it, with the same arithmetic as df. The optional in-place versions work
-    on the blocks of `mlp.forward` and `mlp.backward` (see "elementwise work" there): f_into(z, kept, tmp)
-    writes y = f(z) over z and fills `kept` (if not None) with keep(z); vjp_into(kept, y, dh, tmp) sets
-    dh *= grad(kept, y); tmp is scratch.
+    s(z). `keep(z)` is what the cache keeps of z besides y (None: nothing; by default z itself). The
+    optional in-place versions work on the blocks of `mlp.forward` and `mlp.backward` (see "elementwise
+    work" there), with df's arithmetic: f_into(z, kept, tmp) writes y = f(z) over z and fills `kept` (if
+    not None) with keep(z); vjp_into(kept, y, dh, tmp) sets dh *= df(z, y) from what was kept; tmp is
+    scratch. Without vjp_into, backward calls df(kept, y), so `keep` must then be z itself.
     """
 
     f: Callable[[np.ndarray], np.ndarray]
     df: Callable[[np.ndarray, np.ndarray], np.ndarray]
     keep: Callable[[np.ndarray], np.ndarray | None] = _keep_z
-    grad: Callable[[np.ndarray | None, np.ndarray], np.ndarray] | None = None  # None: df itself
     f_into: Callable[[np.ndarray, np.ndarray | None, Scratch], None] | None = None
     vjp_into: Callable[[np.ndarray | None, np.ndarray, np.ndarray, Scratch], None] | None = None
 
@@ -91,10 +90,6 @@ def _swish_vjp_into(s: np.ndarray, y: np.ndarray, dh: np.ndarray, tmp: Scratch) 
     dh *= d
 
 
-def _swish_grad(s: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return s + y * (1.0 - s)
-
-
 def _identity_into(z: np.ndarray, kept: None, tmp: Scratch) -> None:
     pass
 
@@ -104,13 +99,12 @@ def _identity_vjp_into(kept: None, y: np.ndarray, dh: np.ndarray, tmp: Scratch) 
 
 
 ACTIVATIONS: dict[str, Activation] = {
-    "tanh": Activation(np.tanh, lambda z, y: 1.0 - y * y, _keep_nothing, lambda kept, y: 1.0 - y * y,
-                       _tanh_into, _tanh_vjp_into),
+    "tanh": Activation(np.tanh, lambda z, y: 1.0 - y * y, _keep_nothing, _tanh_into, _tanh_vjp_into),
     # swish / SiLU: y = z s(z), y' = s + y (1 - s); the cache keeps s, so backward does not recompute it
-    "swish": Activation(lambda z: z * _sigmoid(z), lambda z, y: _swish_grad(_sigmoid(z), y), _sigmoid, _swish_grad,
+    "swish": Activation(lambda z: z * _sigmoid(z), lambda z, y: (s := _sigmoid(z)) + y * (1.0 - s), _sigmoid,
                         _swish_into, _swish_vjp_into),
     "softplus": Activation(lambda z: np.logaddexp(0.0, z), lambda z, y: _sigmoid(z)),
     "relu": Activation(lambda z: np.maximum(z, 0.0), lambda z, y: (z > 0.0).astype(np.float64)),
-    "identity": Activation(lambda z: z, lambda z, y: np.ones_like(z), _keep_nothing,
-                           lambda kept, y: np.ones_like(y), _identity_into, _identity_vjp_into),
+    "identity": Activation(lambda z: z, lambda z, y: np.ones_like(z), _keep_nothing, _identity_into,
+                           _identity_vjp_into),
 }

@@ -239,10 +239,8 @@ def _activation_vjp(kept: np.ndarray | None, y: np.ndarray, dh: np.ndarray, act:
         yb, db, kb = y3[l, rows], dh3[l, rows], None if k3 is None else k3[l, rows]
         if act.vjp_into is not None:
             act.vjp_into(kb, yb, db, tmp)
-        elif act.grad is not None:
-            db *= act.grad(kb, yb)
         else:
-            db *= act.df(kb, yb)
+            db *= act.df(kb, yb)  # kb is z (Activation: keep is z itself without vjp_into)
 
     _for_blocks(block, dh3.shape)
     return dh

@@ -122,6 +122,13 @@ def reference_backward(params, cache, dy):
     return grads, normalize_backward(dh, params["in_std"])
 
 
+@pytest.mark.parametrize("name", sorted(mlp.ACTIVATIONS))
+def test_an_activation_without_an_in_place_derivative_keeps_z(name):
+    """backward's fallback is df(kept, y), right only if the cache kept z itself."""
+    act, z = mlp.ACTIVATIONS[name], np.linspace(-3.0, 3.0, 7)
+    assert act.vjp_into is not None or act.keep(z) is z
+
+
 @pytest.mark.parametrize("hidden", sorted(mlp.ACTIVATIONS))
 @pytest.mark.parametrize(
     ("members", "shape", "width"),
