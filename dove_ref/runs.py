@@ -180,7 +180,7 @@ def keep_freed_memory() -> bool:
     owner of a process calls it: `main` (every example) and the workers of a local sweep do, the
     library on import does not. Same numbers, less time: a policy step allocates its rollout's caches
     afresh (up to 1.5 GB at the benchmark's humanoid size), and memory returned to the OS is zeroed
-    by the kernel when faulted in again, which cost 10-30% of a step (see the README's Benchmark).
+    by the kernel when faulted in again, which cost 20-40% of a step here (see the README's Benchmark).
     The same as MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=2147483647
     MALLOC_TOP_PAD_=1073741824 in the environment."""
     import ctypes
