@@ -46,6 +46,24 @@ positive_betas = st.floats(0.1, 5.0)
 eps_sigmas = st.sampled_from([1e-8, 1e-6])
 
 
+def check_scalar_gradients(rng, net, x, act, loss_of, loss, grads, what):
+    """grads of the scalar loss_of(params) of `net` (applied to x) against five-point central differences
+    in every trainable key, with a random scalar cotangent; an example whose stencil crosses a relu kink
+    of `net` is rejected."""
+    c = rng.standard_normal()
+    watch = KinkWatch([(forward(net, x)[1], act)])
+
+    def watched(p):
+        watch.see([(forward(p, x)[1], act)])
+        return loss_of(p)
+
+    numeric = {k: numerical_param_vjp(watched, net, k, c, **FD) for k in trainable_keys(net)}
+    assume(not watch.crossed)
+    assert sorted(grads) == sorted(trainable_keys(net))
+    for key in trainable_keys(net):
+        assert_grad_close(c * grads[key], numeric[key], f"{what} d/d{key}", scale_floor=fd_scale_floor(c, loss))
+
+
 # --- one model step --------------------------------------------------------------------------------------
 
 
@@ -104,18 +122,8 @@ def test_model_loss_value_and_gradients(seed, n, m, hidden, act, M, b):
             expected += np.sum(((tau - g) / model["out_std"]) ** 2) / (M * b)
     np.testing.assert_allclose(loss, expected, rtol=1e-12)
 
-    c = rng.standard_normal()  # the loss is a scalar: its cotangent is a random scalar
-    watch = KinkWatch([(forward(model, np.concatenate([s, a], -1))[1], act)])
-
-    def loss_of(p):
-        watch.see([(forward(p, np.concatenate([s, a], -1))[1], act)])
-        return model_loss(p, s, a, s_next, r)[0]
-
-    numeric = {k: numerical_param_vjp(loss_of, model, k, c, **FD) for k in trainable_keys(model)}
-    assume(not watch.crossed)
-    assert sorted(grads) == sorted(trainable_keys(model))
-    for key in trainable_keys(model):
-        assert_grad_close(c * grads[key], numeric[key], f"model loss d/d{key}", scale_floor=fd_scale_floor(c, loss))
+    check_scalar_gradients(rng, model, np.concatenate([s, a], -1), act, lambda p: model_loss(p, s, a, s_next, r)[0],
+                           loss, grads, "model loss")
 
 
 # --- eq. (6), value part -----------------------------------------------------------------------------------
@@ -130,17 +138,7 @@ def test_value_loss_value_and_gradients(seed, n, hidden, act, B):
     v = np.array([forward(value, s0[b])[0][0] for b in range(B)])
     np.testing.assert_allclose(loss, np.sum((v - target) ** 2) / B, rtol=1e-12)
 
-    c = rng.standard_normal()
-    watch = KinkWatch([(forward(value, s0)[1], act)])
-
-    def loss_of(p):
-        watch.see([(forward(p, s0)[1], act)])
-        return value_loss(p, s0, target)[0]
-
-    numeric = {k: numerical_param_vjp(loss_of, value, k, c, **FD) for k in trainable_keys(value)}
-    assume(not watch.crossed)
-    for key in trainable_keys(value):
-        assert_grad_close(c * grads[key], numeric[key], f"value loss d/d{key}", scale_floor=fd_scale_floor(c, loss))
+    check_scalar_gradients(rng, value, s0, act, lambda p: value_loss(p, s0, target)[0], loss, grads, "value loss")
 
 
 @given(seed=seeds, n=dims, m=dims, hidden=hidden_sizes, act=activations, B=batches,
@@ -154,18 +152,8 @@ def test_squash_penalty_value_and_gradients(seed, n, m, hidden, act, B, weight):
     z = np.arctanh((forward(policy, s0)[0] - policy["out_mean"]) / policy["out_std"])
     np.testing.assert_allclose(penalty, weight * np.mean(z**2), rtol=1e-8)
 
-    c = rng.standard_normal()
-    watch = KinkWatch([(forward(policy, s0)[1], act)])
-
-    def penalty_of(p):
-        watch.see([(forward(p, s0)[1], act)])
-        return squash_penalty(p, s0, weight)[0]
-
-    numeric = {k: numerical_param_vjp(penalty_of, policy, k, c, **FD) for k in trainable_keys(policy)}
-    assume(not watch.crossed)
-    for key in trainable_keys(policy):
-        assert_grad_close(c * grads[key], numeric[key], f"squash penalty d/d{key}",
-                          scale_floor=fd_scale_floor(c, penalty))
+    check_scalar_gradients(rng, policy, s0, act, lambda p: squash_penalty(p, s0, weight)[0], penalty, grads,
+                           "squash penalty")
 
 
 def test_value_loss_rejects_a_target_of_the_wrong_shape():
