@@ -66,8 +66,9 @@ def project_observation(obs: np.ndarray) -> np.ndarray:
     obs = np.array(obs, dtype=np.float64)
     r = np.hypot(obs[..., 0], obs[..., 1])
     on_circle = r > 0
-    obs[..., 0] = np.where(on_circle, obs[..., 0] / np.where(on_circle, r, 1.0), 1.0)
-    obs[..., 1] = np.where(on_circle, obs[..., 1] / np.where(on_circle, r, 1.0), 0.0)
+    radius = np.where(on_circle, r, 1.0)  # no division by 0 where (c, s) = (0, 0)
+    obs[..., 0] = np.where(on_circle, obs[..., 0] / radius, 1.0)
+    obs[..., 1] = np.where(on_circle, obs[..., 1] / radius, 0.0)
     return obs
 
 
