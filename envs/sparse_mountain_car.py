@@ -61,6 +61,21 @@ def dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     return np.stack([x, v], axis=-1).astype(np.float64)
 
 
+_BOX = ([MIN_POSITION, -MAX_SPEED], [MAX_POSITION, MAX_SPEED])
+"""Observation bounds [x, v]: low, high."""
+
+
+def project_observation(obs: np.ndarray) -> np.ndarray:
+    """[x, v] (..., 2) clipped into the observation Box, with v < 0 set to 0 at the left wall x = -1.2,
+    as `dynamics` does after every step: (x, v) = (-1.2, v < 0) is in the Box but no state of the env.
+    For agents that perturb observations (DOVE's initial conditions): clipped perturbations pile up on
+    the Box's edges, and a model is never corrected at a state the car cannot be in."""
+    low, high = (np.array(bound, dtype=np.float32).astype(np.float64) for bound in _BOX)  # the Box's float32 edges
+    obs = np.clip(np.array(obs, dtype=np.float64), low, high)
+    obs[..., 1] = np.where((obs[..., 0] <= low[0]) & (obs[..., 1] < 0), 0.0, obs[..., 1])
+    return obs
+
+
 def goal(state: np.ndarray) -> np.ndarray:
     """True (...,) at or past the goal position: x >= 0.45 (the velocity does not matter)."""
     return np.asarray(state, dtype=np.float64)[..., 0] >= GOAL_POSITION
@@ -136,11 +151,7 @@ class SparseMountainCarEnv(gym.Env):
             raise ValueError(f"SparseMountainCar: render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.action_space = spaces.Box(MIN_ACTION, MAX_ACTION, shape=(1,), dtype=np.float32)
-        self.observation_space = spaces.Box(
-            np.array([MIN_POSITION, -MAX_SPEED], dtype=np.float32),
-            np.array([MAX_POSITION, MAX_SPEED], dtype=np.float32),
-            dtype=np.float32,
-        )
+        self.observation_space = spaces.Box(*(np.array(b, dtype=np.float32) for b in _BOX), dtype=np.float32)
         self.state = np.array([START_POSITION, 0.0])
 
     def reset(

@@ -156,3 +156,19 @@ def test_random_forces_never_reach_the_goal():
     env.reset()
     found = [env.step(pump(env.unwrapped.state))[4]["in_goal"] for _ in range(mc.EPISODE_STEPS)]
     assert found.index(True) < 150 and sum(found) > 50
+
+
+def test_project_observation_maps_perturbed_states_onto_states_of_the_env():
+    env = gym.make(ID).unwrapped
+    low, high = env.observation_space.low.astype(np.float64), env.observation_space.high.astype(np.float64)
+    rng = np.random.default_rng(0)
+    valid = np.stack([rng.uniform(low[0], high[0], 50), rng.uniform(low[1], high[1], 50)], axis=-1)
+    np.testing.assert_array_equal(mc.project_observation(valid), valid)
+    wild = np.array([[-1.5, -0.1], [-1.5, 0.03], [0.9, 0.2], [-0.5, -0.5], [0.7, -0.01]])
+    expected = np.array([[low[0], 0.0], [low[0], 0.03], high, [-0.5, low[1]], [high[0], -0.01]])
+    np.testing.assert_array_equal(mc.project_observation(wild), expected)
+    assert mc.project_observation(np.zeros((3, 4, 2))).shape == (3, 4, 2)
+    # in the Box, and never at the left wall moving left (the dynamics zero that velocity)
+    for state in mc.project_observation(rng.uniform([-2, -0.2], [1, 0.2], (200, 2))):
+        assert env.observation_space.contains(state.astype(np.float32))
+        assert not (state[0] <= low[0] and state[1] < 0)
