@@ -10,7 +10,7 @@ public: every value here is ours, and was picked on the task named).
 from __future__ import annotations
 
 import numpy as np
-from dove_envs.sparse_pendulum import project_observation
+from dove_envs import sparse_mountain_car, sparse_pendulum
 
 from dove_ref.config import Config
 from dove_ref.maps import Plane
@@ -34,13 +34,17 @@ TASKS: dict[str, Task] = {
         config=Config(),  # the Config defaults were chosen on this task
         plane=Plane("angle theta (rad, 0 = upright)", (-np.pi, np.pi), "angular velocity (rad/s)", (-8.0, 8.0),
                     pendulum_obs),
-        project_states=project_observation,  # perturbed [cos, sin] back onto the unit circle
+        project_states=sparse_pendulum.project_observation,  # perturbed [cos, sin] back onto the unit circle
     ),
     "sparse_mountain_car": Task(
         name="sparse_mountain_car",
         env_id="dove_envs/SparseMountainCar-v0",
-        config=Config(K=15),
+        # Ours, from the probes in the README (10 episodes each): a reward prior 10x the goal's reward, wider
+        # initial conditions and a longer horizon, so that optimism reaches past what 10 steps of the car
+        # can change; V learning faster, so the first episodes' inflated V(s) fades sooner.
+        config=Config(K=12, T=25, reward_std_floor=10.0, perturb_scale=4.0, value_lr=1e-2),
         plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
+        project_states=sparse_mountain_car.project_observation,  # into the Box, never moving left at the left wall
     ),
     "hopper": Task(
         name="hopper",
