@@ -70,8 +70,11 @@ def project_observation(obs: np.ndarray) -> np.ndarray:
     as `dynamics` does after every step: (x, v) = (-1.2, v < 0) is in the Box but no state of the env.
     For agents that perturb observations (DOVE's initial conditions): clipped perturbations pile up on
     the Box's edges, and a model is never corrected at a state the car cannot be in."""
+    obs = np.array(obs, dtype=np.float64)
+    if obs.shape[-1:] != (2,):
+        raise ValueError(f"project_observation: expected observations of shape (..., 2), got {obs.shape}")
     low, high = (np.array(bound, dtype=np.float32).astype(np.float64) for bound in _BOX)  # the Box's float32 edges
-    obs = np.clip(np.array(obs, dtype=np.float64), low, high)
+    obs = np.clip(obs, low, high)
     obs[..., 1] = np.where((obs[..., 0] <= low[0]) & (obs[..., 1] < 0), 0.0, obs[..., 1])
     return obs
 

@@ -168,6 +168,8 @@ def test_project_observation_maps_perturbed_states_onto_states_of_the_env():
     expected = np.array([[low[0], 0.0], [low[0], 0.03], high, [-0.5, low[1]], [high[0], -0.01]])
     np.testing.assert_array_equal(mc.project_observation(wild), expected)
     assert mc.project_observation(np.zeros((3, 4, 2))).shape == (3, 4, 2)
+    with pytest.raises(ValueError, match=r"shape \(\.\.\., 2\)"):
+        mc.project_observation(np.zeros((4, 3)))
     # in the Box, and never at the left wall moving left (the dynamics zero that velocity)
     for state in mc.project_observation(rng.uniform([-2, -0.2], [1, 0.2], (200, 2))):
         assert env.observation_space.contains(state.astype(np.float32))
