@@ -61,8 +61,9 @@ def dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     return np.stack([x, v], axis=-1).astype(np.float64)
 
 
-_BOX = ([MIN_POSITION, -MAX_SPEED], [MAX_POSITION, MAX_SPEED])
-"""Observation bounds [x, v]: low, high."""
+OBS_LOW = np.array([MIN_POSITION, -MAX_SPEED], dtype=np.float32)
+OBS_HIGH = np.array([MAX_POSITION, MAX_SPEED], dtype=np.float32)
+"""The observation Box's bounds of [x, v], float32 like every state of this env."""
 
 
 def project_observation(obs: np.ndarray) -> np.ndarray:
@@ -73,9 +74,8 @@ def project_observation(obs: np.ndarray) -> np.ndarray:
     obs = np.array(obs, dtype=np.float64)
     if obs.shape[-1:] != (2,):
         raise ValueError(f"project_observation: expected observations of shape (..., 2), got {obs.shape}")
-    low, high = (np.array(bound, dtype=np.float32).astype(np.float64) for bound in _BOX)  # the Box's float32 edges
-    obs = np.clip(obs, low, high)
-    obs[..., 1] = np.where((obs[..., 0] <= low[0]) & (obs[..., 1] < 0), 0.0, obs[..., 1])
+    obs = np.clip(obs, OBS_LOW, OBS_HIGH)  # float64, onto the Box's float32 edges
+    obs[..., 1] = np.where((obs[..., 0] <= OBS_LOW[0]) & (obs[..., 1] < 0), 0.0, obs[..., 1])
     return obs
 
 
@@ -154,7 +154,7 @@ class SparseMountainCarEnv(gym.Env):
             raise ValueError(f"SparseMountainCar: render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.action_space = spaces.Box(MIN_ACTION, MAX_ACTION, shape=(1,), dtype=np.float32)
-        self.observation_space = spaces.Box(*(np.array(b, dtype=np.float32) for b in _BOX), dtype=np.float32)
+        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
         self.state = np.array([START_POSITION, 0.0])
 
     def reset(
