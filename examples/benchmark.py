@@ -25,6 +25,11 @@ What it times, in one run (medians over --repeats repetitions after --warmup war
               M=5 particles, 128x128 swish, minibatch 256).
   env         environment steps per second of every env in `dove_envs` (random actions, resetting at
               the end of an episode).
+  concurrent  not in the default parts: as many independent copies of the step as there are cores,
+              each in its own Python thread, timed together; wall time / copies is what one step would
+              take if it were split perfectly across the cores, an upper bound on what threading the
+              NumPy step could give. Run it with --threads 1, so that BLAS does not thread as well:
+                  python examples/benchmark.py --parts concurrent --threads 1
 
 FLOPs are matmul FLOPs only (2 m k n per product), counted analytically for the products the step
 needs: forward products, and in the backward pass the weight and input gradients of the policy but
@@ -40,13 +45,14 @@ Flags:
   --no-torch          skip the PyTorch comparison even if torch is importable
   --threads N         BLAS threads for NumPy (OPENBLAS/OMP/MKL_NUM_THREADS, set before NumPy is
                       imported) and torch.set_num_threads(N); default: the BLAS default (all cores)
-  --parts P [P ...]   what to run (peak step model env; default all)
+  --parts P [P ...]   what to run (peak step model env concurrent; default peak step model env)
   --no-keep-memory    leave glibc's defaults alone. By default both processes (NumPy's and torch's)
                       keep freed memory, as every example does (`dove_ref.runs.keep_freed_memory`,
                       glibc's mallopt), so that large temporaries are not faulted in afresh each time
   --smoke             tiny sizes everywhere (a run of a few seconds, for the tests; numbers mean nothing)
 
-JSON: {"machine": {...}, "peak": {...}, "step": [one object per size], "model": [...], "env": [...]}.
+JSON: {"machine": {...}, "peak": {...}, "step": [one object per size], "model": [...], "env": [...],
+"concurrent": [one object per size, with "copies" and "per_step_s" = median_s / copies]}.
 Every timed object has "size" (its name), "median_s", "min_s", "max_s", "spread" ((max - min) /
 median) and "times_s"; step objects also have "flops", "gflops", "frac_peak", "torch" (the same
 timing keys, or null), "ratio_numpy_torch" (or null) and "check" (J and value loss of both).
@@ -69,7 +75,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-torch", action="store_true")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--parts", nargs="+", default=["peak", "step", "model", "env"],
-                   choices=["peak", "step", "model", "env"])
+                   choices=["peak", "step", "model", "env", "concurrent"])
     p.add_argument("--keep-memory", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--smoke", action="store_true")
     args = p.parse_args(argv)
@@ -89,6 +95,7 @@ import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from concurrent.futures import ThreadPoolExecutor  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -350,6 +357,20 @@ def run_step(name: str, size: dict, args, torch_proc: TorchProcess | None, peak:
     return res
 
 
+def run_concurrent(name: str, size: dict, args) -> dict:
+    """One copy of the step per core, each in its own thread (see `concurrent` in the module docstring)."""
+    copies = os.cpu_count() or 1
+    runs = [numpy_step(*step_inputs(size, seed)) for seed in range(copies)]
+    with ThreadPoolExecutor(copies) as pool:
+        def run() -> None:
+            for result in [pool.submit(step) for step in runs]:
+                result.result()  # re-raises a copy's exception
+
+        res = {"size": name, "copies": copies, **timed(run, args.repeats, args.warmup)}
+    res["per_step_s"] = res["median_s"] / copies
+    return res
+
+
 def model_flops(n: int, m: int, cfg: Config, steps: int, batch: int) -> int:
     f = matmul_flops((n + m, *cfg.model_hidden, n + 1), cfg.M * batch, first_dx=False)
     return steps * (f["forward"] + f["backward"])
@@ -466,12 +487,18 @@ def print_table(results: dict) -> None:
         print("|---|---|")
         for r in results["env"]:
             print(f"| {r['size']} | {r['steps_per_s']:.0f} ({r['spread']:.0%}) |")
+    if results.get("concurrent"):
+        print(f"\nindependent steps, one per thread, timed together (BLAS threads: {blas_threads(mach)})")
+        print("| size | copies | wall ms (spread) | ms per step |")
+        print("|---|---|---|---|")
+        for r in results["concurrent"]:
+            print(f"| {r['size']} | {r['copies']} | {ms(r['median_s'])} ({r['spread']:.0%}) | {ms(r['per_step_s'])} |")
 
 
 def main(args: argparse.Namespace) -> dict:
     import importlib.util
 
-    results: dict = {"machine": machine_info(), "peak": None, "step": [], "model": [], "env": []}
+    results: dict = {"machine": machine_info(), "peak": None, "step": [], "model": [], "env": [], "concurrent": []}
     results["machine"]["keep_memory"] = keep_freed_memory() if args.keep_memory else False
     torch_proc = None
     if not args.no_torch and ("step" in args.parts or "peak" in args.parts):
@@ -517,6 +544,10 @@ def run_parts(args: argparse.Namespace, results: dict, torch_proc: TorchProcess 
 
         for env_id in dove_envs.ENV_IDS:
             results["env"].append(run_env(env_id, args))
+    if "concurrent" in args.parts:
+        for name in names:
+            results["concurrent"].append(run_concurrent(name, sizes[name], args))
+            print(f"concurrent {name}: {ms(results['concurrent'][-1]['per_step_s'])} ms per step", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -47,7 +47,8 @@ def run_smoke(tmp_path: Path, *flags: str) -> dict:
 
 def test_smoke_run_writes_the_documented_json(tmp_path, capsys):
     data = run_smoke(tmp_path, "--no-torch")
-    assert set(data) == {"machine", "peak", "step", "model", "env"}
+    assert set(data) == {"machine", "peak", "step", "model", "env", "concurrent"}
+    assert data["concurrent"] == []  # not a default part
     assert {"numpy", "cores", "cpu"} <= set(data["machine"])
     check_timing(data["peak"])
     assert data["peak"]["gflops"] > 0
@@ -68,6 +69,15 @@ def test_smoke_run_writes_the_documented_json(tmp_path, capsys):
         assert obj["steps_per_s"] > 0
     printed = capsys.readouterr().out
     assert "| size |" in printed and "numpy/torch" in printed
+
+
+def test_concurrent_part_times_one_copy_of_the_step_per_core(tmp_path, capsys):
+    data = run_smoke(tmp_path, "--no-torch", "--parts", "step", "concurrent")
+    (obj,) = data["concurrent"]
+    check_timing(obj)
+    assert obj["size"] == data["step"][0]["size"] and obj["copies"] >= 1
+    assert obj["per_step_s"] == pytest.approx(obj["median_s"] / obj["copies"])
+    assert "ms per step" in capsys.readouterr().out
 
 
 def test_smoke_run_with_torch_agrees_and_gives_the_ratio(tmp_path):
