@@ -27,7 +27,7 @@ from dove_ref.ensemble import fit_model
 from dove_ref.memory import Memory, initial_states
 from dove_ref.mlp import Params, forward, trainable_keys
 from dove_ref.networks import init_model, init_policy, init_value, squash_penalty
-from dove_ref.rollout import ucb_returns, ucb_rollout, ucb_rollout_backward
+from dove_ref.rollout import StateBox, ucb_returns, ucb_rollout, ucb_rollout_backward
 from dove_ref.value import rescale_value_output, value_loss
 
 Progress = Callable[[str, int, int], None]
@@ -36,16 +36,17 @@ Progress = Callable[[str, int, int], None]
 
 def policy_value_step(
     policy: Params, value: Params, model: Params, policy_opt: AdamState, value_opt: AdamState,
-    s0: np.ndarray, cfg: Config,
+    s0: np.ndarray, cfg: Config, state_box: StateBox | None = None,
 ) -> tuple[tuple[Params, Params, AdamState, AdamState], tuple[float, float, float]]:
     """One iteration of Algorithm 1's inner loop on initial states s0 (B, n), eq. (6).
 
     Policy step: ascend J = mean(ucb) by BPTT through the ensemble rollout (eqs. 2-5), minus the squash
     penalty P of `networks.squash_penalty` (ours, Config.squash_penalty; skipped when it is 0).
     Value step: roll out again under the updated policy and descend mean((V(s0) - ucb)^2), ucb fixed.
+    Both rollouts clip their predicted states to `state_box` if given (Config.clip_rollout_states).
     Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, value loss).
     """
-    kw = cfg.rollout_kwargs
+    kw = {**cfg.rollout_kwargs, "state_box": state_box}
     adam = {"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
     out, cache = ucb_rollout(policy, model, value, s0, **kw)
     J = check_loss(out.J, "policy objective J (eq. 5)", "in a policy step")
@@ -96,6 +97,7 @@ class DOVE:
         self.start_floor = cfg.perturb_floor * self.obs_scale
         self.project_states = project_states
         self.obs_low, self.obs_high = observation_bounds(observation_space)
+        self.state_box = (self.obs_low, self.obs_high) if cfg.clip_rollout_states else None
 
     def act(self, obs: object) -> np.ndarray:
         """The deterministic action pi(obs): obs (n,) -> (m,), or (B, n) -> (B, m), float64."""
@@ -163,6 +165,11 @@ class DOVE:
             return np.clip(s0, self.obs_low, self.obs_high)
         return as_f64(self.project_states(s0), "project_states(s0)", s0.shape)
 
+    @property
+    def rollout_kwargs(self) -> dict:
+        """The keyword arguments of this agent's rollouts: Config.rollout_kwargs and its state box."""
+        return {**self.config.rollout_kwargs, "state_box": self.state_box}
+
     def improve(self, on_progress: Progress | None = None) -> dict[str, float]:
         """B iterations of one policy step and one value step, eq. (6)."""
         cfg = self.config
@@ -170,11 +177,11 @@ class DOVE:
         for b in range(cfg.B):
             s0 = self.initial_states()
             if b == 0:  # V's output scale follows its targets (see value.rescale_value_output)
-                target = ucb_returns(self.policy, self.model, self.value, s0, **cfg.rollout_kwargs).ucb
+                target = ucb_returns(self.policy, self.model, self.value, s0, **self.rollout_kwargs).ucb
                 std = max(float(target.std()), cfg.value_std_floor)
                 self.value = rescale_value_output(self.value, float(target.mean()), std)
             (self.policy, self.value, self.policy_opt, self.value_opt), stats[b] = policy_value_step(
-                self.policy, self.value, self.model, self.policy_opt, self.value_opt, s0, cfg
+                self.policy, self.value, self.model, self.policy_opt, self.value_opt, s0, cfg, self.state_box
             )
             if on_progress is not None and (b + 1) % 10 == 0:
                 on_progress("policy", b + 1, cfg.B)

@@ -86,6 +86,11 @@ class Config:
     """Ours, not the paper's: the policy step ascends J - squash_penalty * mean(z^2) over s0, z the
     policy's pre-tanh output. Without it the first episode's optimism drives z to ~4.8 (tanh' ~ 3e-4)
     and the policy stays at full torque for good: the constant-torque trap of the prototype notes."""
+    clip_rollout_states: bool = False
+    """Ours, not the paper's: clip every state the particles predict in a rollout (eqs. 2-3) to the
+    observation Box where it is bounded, as the env clips its own (the gradient is 0 where a bound
+    applies). Off by default, the paper's rollout. On the car with beta 4 (seed 1, after episode 9) the
+    unclipped particles reached x = -34 and |v| = 3.3 (Box: x in [-1.2, 0.6], |v| <= 0.07)."""
     value_hidden: tuple[int, ...] = (64, 64)
     """Hidden widths of the optimistic value function V_nu."""
     value_activation: str = "tanh"
@@ -143,6 +148,8 @@ class Config:
                 raise ValueError(
                     f"Config.{name}: expected one of {sorted(ACTIVATIONS)}, got {getattr(self, name)!r}"
                 )
+        if not isinstance(self.clip_rollout_states, bool):
+            raise ValueError(f"Config.clip_rollout_states: expected True or False, got {self.clip_rollout_states!r}")
         if not _is_int(self.seed) or self.seed < 0:
             raise ValueError(f"Config.seed: expected an integer >= 0, got {self.seed!r}")
 

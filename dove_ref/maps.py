@@ -48,7 +48,7 @@ def state_maps(agent: DOVE, obs: np.ndarray) -> dict[str, np.ndarray]:
     a = agent.act(obs)
     M = cfg.M
     _, r, _ = model_step(agent.model, np.broadcast_to(obs, (M, *obs.shape)), np.broadcast_to(a, (M, *a.shape)))
-    out = ucb_returns(agent.policy, agent.model, agent.value, obs, **cfg.rollout_kwargs)
+    out = ucb_returns(agent.policy, agent.model, agent.value, obs, **agent.rollout_kwargs)
     return {
         "reward_mean": r.mean(axis=0),
         "reward_std": r.std(axis=0),

@@ -11,6 +11,10 @@ From initial states s0 (B, n), every particle i rolls out T steps under the dete
 
 `ucb_rollout_backward` returns dJ/dtheta (policy) and dJ/ds0, by backpropagation through time.
 Shapes: eta (M, B), mu/sigma/ucb (B,). The ensemble axis is first everywhere.
+
+Ours, not the paper's (Config.clip_rollout_states): with `state_box=(low, high)`, each predicted state
+is clipped to the box, s_{i,t+1} = clip(g_i(...), low, high), as the env clips its own states; its
+derivative is 1 inside the box (bounds included) and 0 where a bound was applied.
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ class RolloutCache(NamedTuple):
     value: MLPCache
     gamma: float
     beta: float
+    inside: tuple[np.ndarray, ...] = ()
+    """Per step, where the predicted state was within `state_box` (M, B, n) bool; () without a box."""
 
 
 def ucb_forward(eta: np.ndarray, beta: float, eps_sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -61,6 +67,16 @@ def ucb_backward(eta: np.ndarray, mu: np.ndarray, sigma: np.ndarray, beta: float
     return d_ucb / M + (beta * d_ucb / sigma) * (eta - mu) / M
 
 
+StateBox = tuple[np.ndarray, np.ndarray]
+"""(low, high), each (n,): the box that predicted states are clipped to (entries may be -inf/inf)."""
+
+
+def clip_to_box(s: np.ndarray, box: StateBox) -> tuple[np.ndarray, np.ndarray]:
+    """s (..., n) clipped to box, and where it was inside (bool, s's shape): the clip's derivative."""
+    low, high = box
+    return np.clip(s, low, high), (s >= low) & (s <= high)
+
+
 def ucb_rollout(
     policy: Params,
     model: Params,
@@ -71,9 +87,11 @@ def ucb_rollout(
     gamma: float,
     beta: float,
     eps_sigma: float,
+    state_box: StateBox | None = None,
 ) -> tuple[Rollout, RolloutCache]:
-    """Eqs. (2)-(5) for a batch of initial states s0 (B, n), on all M particles of `model`."""
-    return _rollout(policy, model, value, s0, T, gamma, beta, eps_sigma, keep_cache=True)
+    """Eqs. (2)-(5) for a batch of initial states s0 (B, n), on all M particles of `model`; predicted
+    states clipped to `state_box` if given (see the module docstring)."""
+    return _rollout(policy, model, value, s0, T, gamma, beta, eps_sigma, state_box, keep_cache=True)
 
 
 def ucb_returns(
@@ -86,20 +104,21 @@ def ucb_returns(
     gamma: float,
     beta: float,
     eps_sigma: float,
+    state_box: StateBox | None = None,
 ) -> Rollout:
     """`ucb_rollout`'s numbers without its cache, for a rollout that is not differentiated (the value
     step's target): in the memory of one step instead of T steps (see `mlp.predict`)."""
-    return _rollout(policy, model, value, s0, T, gamma, beta, eps_sigma, keep_cache=False)[0]
+    return _rollout(policy, model, value, s0, T, gamma, beta, eps_sigma, state_box, keep_cache=False)[0]
 
 
 def _rollout(
     policy: Params, model: Params, value: Params, s0: np.ndarray, T: int, gamma: float, beta: float,
-    eps_sigma: float, *, keep_cache: bool,
+    eps_sigma: float, state_box: StateBox | None, *, keep_cache: bool,
 ) -> tuple[Rollout, RolloutCache | None]:
     M = model["W0"].shape[0]
     s = np.broadcast_to(s0, (M, *s0.shape))
     eta = np.zeros(s.shape[:2])
-    policy_caches, model_caches = [], []
+    policy_caches, model_caches, inside = [], [], []
     for t in range(T):
         if keep_cache:
             a, p_cache = forward(policy, s)
@@ -108,11 +127,17 @@ def _rollout(
             model_caches.append(m_cache)
         else:
             s, r = model_predict(model, s, predict(policy, s))
+        if state_box is not None:
+            s, inside_t = clip_to_box(s, state_box)
+            if keep_cache:
+                inside.append(inside_t)
         eta = eta + gamma**t * r
     v, v_cache = forward(value, s) if keep_cache else (predict(value, s), None)
     eta = eta + gamma**T * v[..., 0]
     mu, sigma, ucb = ucb_forward(eta, beta, eps_sigma)
-    cache = RolloutCache(tuple(policy_caches), tuple(model_caches), v_cache, gamma, beta) if keep_cache else None
+    cache = None
+    if keep_cache:
+        cache = RolloutCache(tuple(policy_caches), tuple(model_caches), v_cache, gamma, beta, tuple(inside))
     return Rollout(eta, mu, sigma, ucb, float(ucb.mean())), cache
 
 
@@ -136,6 +161,8 @@ def ucb_rollout_backward(
     ds = input_backward(value, cache.value, (cache.gamma**T * d_eta)[..., None])
     grads = {key: np.zeros_like(policy[key]) for key in trainable_keys(policy)}
     for t in range(T - 1, -1, -1):
+        if cache.inside:
+            ds = ds * cache.inside[t]  # through the clip of s_{t+1} (0 where a bound was applied)
         ds, da = model_step_input_backward(model, cache.model[t], ds, cache.gamma**t * d_eta)
         p_grads, ds_policy = backward(policy, cache.policy[t], da)
         ds = ds + ds_policy

@@ -65,6 +65,13 @@ def _parse_widths(text: str) -> tuple[int, ...]:
     return tuple(int(w) for w in text.split(",") if w)
 
 
+def _parse_bool(text: str) -> bool:
+    # argparse's type=bool would read "False" as True
+    if text.lower() not in ("true", "false"):
+        raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+    return text.lower() == "true"
+
+
 def build_parser(task: Task) -> argparse.ArgumentParser:
     """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, and every Config field."""
     parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.")
@@ -80,7 +87,8 @@ def build_parser(task: Task) -> argparse.ArgumentParser:
         if field.name == "K":
             continue
         default = getattr(task.config, field.name)
-        kind = _parse_widths if isinstance(default, tuple) else type(default) if default is not None else int
+        kind = (_parse_widths if isinstance(default, tuple) else _parse_bool if isinstance(default, bool)
+                else type(default) if default is not None else int)
         parser.add_argument(f"--{field.name}", type=kind, help=f"{docs[field.name]} (default {default})")
     return parser
 

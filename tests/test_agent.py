@@ -303,3 +303,17 @@ def test_an_overflowing_value_fit_stops_the_run_naming_the_value_loss():
     value = {**agent.value, "out_mean": np.array([1e200])}
     with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError, match=r"^value loss \(eq. 6\)"):
         policy_value_step(agent.policy, value, agent.model, agent.policy_opt, agent.value_opt, s0, agent.config)
+
+
+def test_clip_rollout_states_clips_the_agents_rollouts_to_the_observation_box():
+    """Config.clip_rollout_states: off by default (no box, the paper's rollout); on, the agent's rollouts
+    use the observation Box, and its maps' rollouts too (agent.rollout_kwargs)."""
+    env = pendulum()
+    plain = DOVE(env.observation_space, env.action_space, TINY)
+    assert plain.state_box is None and plain.rollout_kwargs["state_box"] is None
+    clipped = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, clip_rollout_states=True))
+    low, high = clipped.rollout_kwargs["state_box"]
+    np.testing.assert_array_equal(low, env.observation_space.low.astype(np.float64))
+    np.testing.assert_array_equal(high, env.observation_space.high.astype(np.float64))
+    records = clipped.train(env, 1)
+    assert np.isfinite(records[0]["J"]) and np.isfinite(records[0]["value_loss"])

@@ -98,6 +98,8 @@ def test_every_field_has_a_docstring_in_the_source():
         ({"model_hidden": 64}, r"Config.model_hidden"),
         ({"model_hidden": (True, 8)}, r"Config.model_hidden"),  # bool is rejected for M, K, ... too
         ({"seed": -1}, r"Config.seed"),
+        ({"clip_rollout_states": 1}, r"Config.clip_rollout_states: expected True or False, got 1"),
+        ({"clip_rollout_states": "false"}, r"Config.clip_rollout_states"),
     ],
 )
 def test_bad_values_raise_a_clear_value_error(overrides, match):

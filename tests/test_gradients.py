@@ -260,6 +260,52 @@ def test_ucb_rollout_gradients(
     assert_grad_close(ds0, numeric_s0, "rollout dJ/ds0", scale_floor=floor)
 
 
+@given(
+    seed=seeds, n=dims, m=dims, hidden=hidden_sizes, acts=st.tuples(activations, activations, activations),
+    M=members, B=batches, T=horizons, gamma=gammas, beta=st.floats(0.0, 5.0), quantile=st.floats(0.1, 0.4),
+)
+def test_ucb_rollout_gradients_with_predicted_states_clipped(seed, n, m, hidden, acts, M, B, T, gamma, beta, quantile):
+    """As test_ucb_rollout_gradients, with every predicted state clipped to a box (Config.clip_rollout_states)
+    whose bounds are the `quantile` and 1 - `quantile` quantiles of the unclipped rollout's states per
+    dimension (unbounded in one dimension when n > 1), so that some states are clipped and others not.
+    The clip is piecewise linear like relu: an example whose stencil moves any state across a bound (its
+    inside pattern changes) is rejected."""
+    rng = np.random.default_rng(seed)
+    policy, model, value = random_networks(rng, n, m, M, hidden, acts)
+    s0 = rng.standard_normal((B, n))
+    kw = {"T": T, "gamma": gamma, "beta": beta, "eps_sigma": 1e-8}
+    s, predicted = np.broadcast_to(s0, (M, B, n)), []
+    for _ in range(T):  # the unclipped rollout's states s_1..s_T
+        s = model_step(model, s, forward(policy, s)[0])[0]
+        predicted.append(s.reshape(-1, n))
+    flat = np.concatenate(predicted)
+    low, high = np.quantile(flat, quantile, axis=0), np.quantile(flat, 1 - quantile, axis=0)
+    if n > 1:
+        low[0], high[0] = -np.inf, np.inf
+    kw["state_box"] = (low, high)
+    out, cache = ucb_rollout(policy, model, value, s0, **kw)
+    d_ucb = rng.standard_normal(B)
+    grads, ds0 = ucb_rollout_backward(policy, model, value, out, cache, d_ucb)
+    base_inside = np.concatenate([x.ravel() for x in cache.inside])
+    crossed, watch = [], KinkWatch(rollout_pairs(cache, acts))
+
+    def objective(policy_, s0_):
+        out_, cache_ = ucb_rollout(policy_, model, value, s0_, **kw)
+        watch.see(rollout_pairs(cache_, acts))
+        crossed.append(not np.array_equal(np.concatenate([x.ravel() for x in cache_.inside]), base_inside))
+        return out_.ucb
+
+    keys = trainable_keys(policy)
+    numeric = {k: numerical_param_vjp(lambda p: objective(p, s0), policy, k, d_ucb, **FD) for k in keys}
+    numeric_s0 = numerical_vjp(lambda x: objective(policy, x), s0, d_ucb, **FD)
+    assume(not any(crossed) and not watch.crossed)
+    assume(not base_inside.all())  # something was clipped
+    floor = FD_RESOLUTION * float(np.abs(d_ucb).sum()) * float(np.abs(out.eta).max())
+    for key in trainable_keys(policy):
+        assert_grad_close(grads[key], numeric[key], f"clipped rollout dJ/d{key}", scale_floor=floor)
+    assert_grad_close(ds0, numeric_s0, "clipped rollout dJ/ds0", scale_floor=floor)
+
+
 @given(seed=seeds, acts=st.tuples(*(st.sampled_from(["tanh", "swish", "softplus"]),) * 3), beta=st.floats(0.0, 3.0))
 def test_ucb_rollout_directional_derivative_all_keys_at_once(seed, acts, beta):
     """A bigger rollout (M = 5, 32 initial states, T = 10, widths 16): <grad, v> for a random direction v

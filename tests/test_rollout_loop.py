@@ -27,8 +27,9 @@ def member(model: dict, i: int) -> dict:
     return {k: (v[i, 0] if k[0] == "b" else v[i]) if k in keys else v for k, v in model.items()}
 
 
-def naive_rollout(policy, model, value, s0, *, T, gamma, beta, eps_sigma):
-    """eta (M, B), mu, sigma, ucb (B,) of eqs. (3)-(5), one particle, one state, one step at a time."""
+def naive_rollout(policy, model, value, s0, *, T, gamma, beta, eps_sigma, state_box=None):
+    """eta (M, B), mu, sigma, ucb (B,) of eqs. (3)-(5), one particle, one state, one step at a time;
+    each predicted state clipped to state_box = (low, high) if given."""
     M, (B, n) = model["W0"].shape[0], s0.shape
     eta = np.zeros((M, B))
     for i in range(M):
@@ -40,6 +41,8 @@ def naive_rollout(policy, model, value, s0, *, T, gamma, beta, eps_sigma):
                 y = forward(g_i, np.concatenate([s, a]))[0]  # [s' - s, r]
                 ret += gamma**t * y[n]
                 s = s + y[:n]
+                if state_box is not None:
+                    s = np.array([min(max(x, lo), hi) for x, lo, hi in zip(s, *state_box, strict=True)])
             eta[i, b] = ret + gamma**T * forward(value, s)[0][0]
     mu, sigma = np.zeros(B), np.zeros(B)
     for b in range(B):
@@ -53,13 +56,17 @@ def naive_rollout(policy, model, value, s0, *, T, gamma, beta, eps_sigma):
     acts=st.tuples(*(st.sampled_from(HIDDEN_ACTIVATIONS),) * 3),
     M=st.integers(1, 5), B=st.integers(1, 6), T=st.integers(1, 5),
     gamma=st.floats(0.0, 0.999), beta=st.one_of(st.just(0.0), st.floats(0.0, 5.0)),
-    eps_sigma=st.sampled_from([1e-8, 1e-4]),
+    eps_sigma=st.sampled_from([1e-8, 1e-4]), boxed=st.booleans(),
 )
-def test_vectorised_rollout_equals_naive_loop(seed, n, m, hidden, acts, M, B, T, gamma, beta, eps_sigma):
+def test_vectorised_rollout_equals_naive_loop(seed, n, m, hidden, acts, M, B, T, gamma, beta, eps_sigma, boxed):
+    """With boxed, predicted states are clipped to a box with bounds at +-0.5 in some dimensions (others
+    unbounded, as an observation Box may be)."""
     rng = np.random.default_rng(seed)
     policy, model, value = random_networks(rng, n, m, M, hidden, acts)
     s0 = rng.standard_normal((B, n))
-    kw = {"T": T, "gamma": gamma, "beta": beta, "eps_sigma": eps_sigma}
+    bounded = rng.random(n) < 0.7
+    box = (np.where(bounded, -0.5, -np.inf), np.where(bounded, 0.5, np.inf)) if boxed else None
+    kw = {"T": T, "gamma": gamma, "beta": beta, "eps_sigma": eps_sigma, "state_box": box}
     out, _ = ucb_rollout(policy, model, value, s0, **kw)
     eta, mu, sigma, ucb = naive_rollout(policy, model, value, s0, **kw)
     assert out.eta.shape == (M, B) and out.mu.shape == out.sigma.shape == out.ucb.shape == (B,)

@@ -166,3 +166,15 @@ def test_workers_of_a_killed_sweep_stop(tmp_path):
 def test_keep_freed_memory_takes_effect_under_glibc():
     """The examples' mallopt call (runs.keep_freed_memory) works where glibc is the C library."""
     assert keep_freed_memory() is (platform.libc_ver()[0] == "glibc")
+
+
+def test_a_boolean_config_flag_reads_true_and_false_and_rejects_anything_else(capsys):
+    from dove_ref.runs import build_parser, config_from_args
+
+    parser = build_parser(TASKS["sparse_mountain_car"])
+    for text, value in (("true", True), ("False", False)):
+        args = parser.parse_args(["--clip_rollout_states", text])
+        assert config_from_args(TASKS["sparse_mountain_car"], args).clip_rollout_states is value
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--clip_rollout_states", "yes"])
+    assert "expected true or false, got 'yes'" in capsys.readouterr().err
