@@ -71,12 +71,6 @@ StateBox = tuple[np.ndarray, np.ndarray]
 """(low, high), each (n,): the box that predicted states are clipped to (entries may be -inf/inf)."""
 
 
-def clip_to_box(s: np.ndarray, box: StateBox) -> tuple[np.ndarray, np.ndarray]:
-    """s (..., n) clipped to box, and where it was inside (bool, s's shape): the clip's derivative."""
-    low, high = box
-    return np.clip(s, low, high), (s >= low) & (s <= high)
-
-
 def ucb_rollout(
     policy: Params,
     model: Params,
@@ -128,9 +122,9 @@ def _rollout(
         else:
             s, r = model_predict(model, s, predict(policy, s))
         if state_box is not None:
-            s, inside_t = clip_to_box(s, state_box)
-            if keep_cache:
-                inside.append(inside_t)
+            if keep_cache:  # where s is inside the box: the clip's derivative, for BPTT
+                inside.append((s >= state_box[0]) & (s <= state_box[1]))
+            s = np.clip(s, *state_box)
         eta = eta + gamma**t * r
     v, v_cache = forward(value, s) if keep_cache else (predict(value, s), None)
     eta = eta + gamma**T * v[..., 0]
