@@ -72,6 +72,15 @@ def _parse_bool(text: str) -> bool:
     return text.lower() == "true"
 
 
+def _flag_type(default: object) -> Callable[[str], object]:
+    """How a Config field's command-line flag is read, from the field's default."""
+    if isinstance(default, tuple):
+        return _parse_widths
+    if isinstance(default, bool):
+        return _parse_bool
+    return int if default is None else type(default)
+
+
 def build_parser(task: Task) -> argparse.ArgumentParser:
     """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, and every Config field."""
     parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.")
@@ -87,9 +96,7 @@ def build_parser(task: Task) -> argparse.ArgumentParser:
         if field.name == "K":
             continue
         default = getattr(task.config, field.name)
-        kind = (_parse_widths if isinstance(default, tuple) else _parse_bool if isinstance(default, bool)
-                else type(default) if default is not None else int)
-        parser.add_argument(f"--{field.name}", type=kind, help=f"{docs[field.name]} (default {default})")
+        parser.add_argument(f"--{field.name}", type=_flag_type(default), help=f"{docs[field.name]} (default {default})")
     return parser
 
 

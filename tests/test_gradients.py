@@ -301,7 +301,7 @@ def test_ucb_rollout_gradients_with_predicted_states_clipped(seed, n, m, hidden,
     assume(not any(crossed) and not watch.crossed)
     assume(not base_inside.all())  # something was clipped
     floor = FD_RESOLUTION * float(np.abs(d_ucb).sum()) * float(np.abs(out.eta).max())
-    for key in trainable_keys(policy):
+    for key in keys:
         assert_grad_close(grads[key], numeric[key], f"clipped rollout dJ/d{key}", scale_floor=floor)
     assert_grad_close(ds0, numeric_s0, "clipped rollout dJ/ds0", scale_floor=floor)
 
