@@ -25,10 +25,10 @@ from dove_ref.checks import action_box, as_f64, box_space, check_loss, observati
 from dove_ref.config import Config
 from dove_ref.ensemble import fit_model
 from dove_ref.memory import Memory, initial_states
-from dove_ref.mlp import Params, forward, trainable_keys
+from dove_ref.mlp import Params, forward, predict, trainable_keys
 from dove_ref.networks import init_model, init_policy, init_value, squash_penalty
 from dove_ref.rollout import StateBox, ucb_returns, ucb_rollout, ucb_rollout_backward
-from dove_ref.value import rescale_value_output, value_loss
+from dove_ref.value import explained_variance, rescale_value_output, value_loss
 
 Progress = Callable[[str, int, int], None]
 """on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
@@ -186,7 +186,10 @@ class DOVE:
             if on_progress is not None and (b + 1) % 10 == 0:
                 on_progress("policy", b + 1, cfg.B)
         J, sigma, v_loss = stats.mean(axis=0)
-        return {"J": float(J), "sigma": float(sigma), "value_loss": float(v_loss)}
+        # V against fresh targets on the last batch (no new draw: the RNG streams are untouched)
+        target = ucb_returns(self.policy, self.model, self.value, s0, **self.rollout_kwargs).ucb
+        ev = explained_variance(predict(self.value, s0)[:, 0], target, cfg.value_std_floor)
+        return {"J": float(J), "sigma": float(sigma), "value_loss": float(v_loss), "explained_variance": ev}
 
     def train(
         self,
@@ -200,7 +203,8 @@ class DOVE:
         """Run Algorithm 1 for `episodes` (default Config.K) more episodes; one record per episode.
 
         A record holds episode (1-based), return, steps, goal_steps, mean_<key> for `info_keys`,
-        model_loss, J, sigma, value_loss and seconds; `on_episode(record)` is called after each.
+        model_loss, J, sigma, value_loss, explained_variance (of V on fresh UCB targets after the
+        episode's B iterations, value.explained_variance) and seconds; `on_episode(record)` is called after each.
         """
         self._check_env(env)
         records = []

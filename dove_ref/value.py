@@ -45,3 +45,17 @@ def rescale_value_output(value: Params, mean: float, std: float) -> Params:
         "out_mean": new_mean,
         "out_std": new_std,
     }
+
+
+def explained_variance(v: np.ndarray, target: np.ndarray, std_floor: float) -> float:
+    """How much of the targets' spread V explains: 1 - var(target - v) / std^2, v and target (B,).
+
+    std = max(std(target), std_floor), the scale `rescale_value_output` is given, so a constant target
+    gives a finite number. 1: V tracks its targets; about 0 (or below): V is flat over the states, e.g.
+    with every tanh unit of a hidden layer saturated, and carries nothing past the horizon T. Ours, as
+    CleanRL's PPO logs it for its critic.
+    """
+    if v.shape != target.shape or v.ndim != 1:
+        raise ValueError(f"explained_variance: expected v and target of one shape (B,), got {v.shape}, {target.shape}")
+    std = max(float(target.std()), std_floor)
+    return 1.0 - float(np.var(target - v)) / std**2

@@ -66,7 +66,7 @@ def test_run_directory_holds_the_documented_files(tmp_path):
     assert Config.from_dict(json.loads((tmp_path / "config.json").read_text())) == task.config
     rows = records(tmp_path)
     assert [r["episode"] for r in rows] == [1, 2, 3]
-    for key in ("return", "goal_steps", "seconds", "model_loss", "value_loss", "J", "sigma"):
+    for key in ("return", "goal_steps", "seconds", "model_loss", "value_loss", "J", "sigma", "explained_variance"):
         assert all(np.isfinite(r[key]) for r in rows), key
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert saved == summary and saved["returns"] == [r["return"] for r in rows]

@@ -1,4 +1,5 @@
-"""V's output rescaling (value.rescale_value_output) changes the scaling, never the function."""
+"""V's output rescaling (value.rescale_value_output) changes the scaling, never the function; and the
+explained variance that shows whether V follows its targets at all (value.explained_variance)."""
 
 import numpy as np
 import pytest
@@ -6,7 +7,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from dove_ref import mlp
-from dove_ref.value import rescale_value_output
+from dove_ref.value import explained_variance, rescale_value_output
 
 
 @given(
@@ -36,3 +37,21 @@ def test_rescaling_rejects_a_bad_scale():
     for mean, std in [(0.0, 0.0), (0.0, -1.0), (np.nan, 1.0), (0.0, np.inf)]:
         with pytest.raises(ValueError, match="rescale_value_output"):
             rescale_value_output(value, mean, std)
+
+
+@given(seed=st.integers(0, 2**32 - 1), B=st.integers(2, 50), scale=st.floats(2.0, 1e3))
+def test_explained_variance_is_one_for_a_perfect_fit_and_zero_for_a_flat_v(seed, B, scale):
+    rng = np.random.default_rng(seed)
+    target = scale * rng.normal(size=B)
+    target = target / max(target.std(), 1e-300) * scale  # std exactly scale (>= the floor of 1)
+    assert explained_variance(target.copy(), target, 1.0) == 1.0
+    assert abs(explained_variance(np.full(B, target.mean()), target, 1.0)) < 1e-12
+    noise = rng.normal(size=B)
+    expected = 1.0 - np.mean((noise - noise.mean()) ** 2) / target.std() ** 2
+    assert np.isclose(explained_variance(target + noise, target, 1.0), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_explained_variance_uses_the_floor_for_constant_targets_and_checks_shapes():
+    assert explained_variance(np.array([1.0, 3.0]), np.array([2.0, 2.0]), 2.0) == 1.0 - 1.0 / 4.0
+    with pytest.raises(ValueError, match="one shape"):
+        explained_variance(np.zeros(3), np.zeros(4), 1.0)
