@@ -72,8 +72,9 @@ def _parse_bool(text: str) -> bool:
     return text.lower() == "true"
 
 
-def _flag_type(default: object) -> Callable[[str], object]:
-    """How a Config field's command-line flag is read, from the field's default."""
+def flag_type(default: object) -> Callable[[str], object]:
+    """How a Config field's command-line value is read (`--FIELD` here, `--set FIELD=` in a sweep),
+    from the field's default: widths as 200,200, booleans as true/false, numbers by their type."""
     if isinstance(default, tuple):
         return _parse_widths
     if isinstance(default, bool):
@@ -96,7 +97,7 @@ def build_parser(task: Task) -> argparse.ArgumentParser:
         if field.name == "K":
             continue
         default = getattr(task.config, field.name)
-        parser.add_argument(f"--{field.name}", type=_flag_type(default), help=f"{docs[field.name]} (default {default})")
+        parser.add_argument(f"--{field.name}", type=flag_type(default), help=f"{docs[field.name]} (default {default})")
     return parser
 
 

@@ -22,7 +22,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from dove_ref.runs import VARIANTS, keep_freed_memory, run
+from dove_ref.config import Config
+from dove_ref.runs import VARIANTS, Task, flag_type, keep_freed_memory, run
 from dove_ref.tasks import TASKS
 
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -103,6 +104,20 @@ def _run_on_ray(args: list[tuple], address: str) -> None:
     ray.get([remote.remote(*a) for a in args])
 
 
+def parse_overrides(task: Task, items: list[str]) -> dict:
+    """`--set` items FIELD=VALUE -> {field: value}, each read as the run scripts read `--FIELD`
+    (runs.flag_type), and checked against `task`'s Config here rather than in every worker."""
+    fields = {f.name for f in dataclasses.fields(Config)}
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in fields:
+            raise ValueError(f"--set: expected FIELD=VALUE with a Config field, got {item!r}")
+        overrides[key] = flag_type(getattr(task.config, key))(value)
+    dataclasses.replace(task.config, **overrides)  # raises ValueError on a bad value
+    return overrides
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description="Run several seeds and variants of one DOVE task.")
     parser.add_argument("task", choices=sorted(TASKS))
@@ -110,16 +125,17 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--episodes", type=int, help="episodes per run (Config.K)")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
-                        help="Config overrides for every run, e.g. --set B=50 T=5")
+                        help="Config overrides for every run, read as the run scripts' --FIELD flags, "
+                             "e.g. --set B=50 value_hidden=128,128")
     parser.add_argument("--workers", type=int, help="parallel processes (default: all cores)")
     parser.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('auto', 'local' or host:port)")
     parser.add_argument("--out", type=Path, help="sweep directory (default runs/sweep-<task>)")
     parser.add_argument("--plot", action="store_true", help="draw learning curves (needs the 'plot' extra)")
     args = parser.parse_args(argv)
-    overrides = {}
-    for item in args.set:
-        key, _, value = item.partition("=")
-        overrides[key] = json.loads(value) if value[:1] in "[{0123456789-." or value in ("true", "false") else value
+    try:
+        overrides = parse_overrides(TASKS[args.task], args.set)
+    except (ValueError, argparse.ArgumentTypeError) as err:
+        parser.error(str(err))
     if args.episodes is not None:
         overrides["K"] = args.episodes
     out = args.out or Path("runs") / f"sweep-{args.task}"

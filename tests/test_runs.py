@@ -178,3 +178,18 @@ def test_a_boolean_config_flag_reads_true_and_false_and_rejects_anything_else(ca
     with pytest.raises(SystemExit):
         parser.parse_args(["--clip_rollout_states", "yes"])
     assert "expected true or false, got 'yes'" in capsys.readouterr().err
+
+
+def test_sweep_set_values_are_read_as_the_run_scripts_flags_and_checked_before_any_run(capsys, tmp_path):
+    from dove_ref.sweep import main, parse_overrides
+
+    task = TASKS["sparse_mountain_car"]
+    assert parse_overrides(task, ["value_hidden=128", "policy_hidden=32,16", "beta=4", "B=50",
+                                  "clip_rollout_states=true"]) == {
+        "value_hidden": (128,), "policy_hidden": (32, 16), "beta": 4.0, "B": 50, "clip_rollout_states": True}
+    for item, message in (("bogus=1", "with a Config field, got 'bogus=1'"), ("beta", "got 'beta'"),
+                          ("beta=-1", "Config.beta"), ("clip_rollout_states=yes", "expected true or false")):
+        with pytest.raises(SystemExit):
+            main(["sparse_mountain_car", "--set", item, "--out", str(tmp_path)])
+        assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []  # nothing ran
