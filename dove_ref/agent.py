@@ -189,7 +189,10 @@ class DOVE:
         # V against fresh targets on the last batch (no new draw: the RNG streams are untouched)
         target = ucb_returns(self.policy, self.model, self.value, s0, **self.rollout_kwargs).ucb
         ev = explained_variance(predict(self.value, s0)[:, 0], target, cfg.value_std_floor)
-        return {"J": float(J), "sigma": float(sigma), "value_loss": float(v_loss), "explained_variance": ev}
+        # perturbations wider than the Box pile up on its bounds, where the env may never go
+        at_bounds = float(np.mean(np.any((s0 <= self.obs_low) | (s0 >= self.obs_high), axis=1)))
+        return {"J": float(J), "sigma": float(sigma), "value_loss": float(v_loss), "explained_variance": ev,
+                "s0_at_bounds": at_bounds}
 
     def train(
         self,
@@ -204,7 +207,9 @@ class DOVE:
 
         A record holds episode (1-based), return, steps, goal_steps, mean_<key> for `info_keys`,
         model_loss, J, sigma, value_loss, explained_variance (of V on fresh UCB targets after the
-        episode's B iterations, value.explained_variance) and seconds; `on_episode(record)` is called after each.
+        episode's B iterations, value.explained_variance), s0_at_bounds (the fraction of the last batch's
+        initial conditions with a coordinate on a bound of the observation Box) and seconds;
+        `on_episode(record)` is called after each.
         """
         self._check_env(env)
         records = []

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dove_ref.runs import run_metric
+
 MAP_TITLES = {
     "reward_mean": "learned reward, mean over particles",
     "reward_std": "learned reward, std over particles",
@@ -97,14 +99,14 @@ def plot_run(run_dir: Path) -> list[Path]:
 
 
 def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
-    """Figure 2-style curves: per variant, the mean over seeds of `metric` per episode, +- one std."""
+    """Figure 2-style curves: per variant, the mean over seeds of `metric` (a key of the runs' records,
+    e.g. return, goal_steps, mean_x_velocity) per episode, +- one std."""
     plt = _pyplot()
     sweep_dir = Path(sweep_dir)
     curves: dict[str, list[list[float]]] = {}
     for summary_path in sorted(sweep_dir.glob("*/summary.json")):
         summary = json.loads(summary_path.read_text())
-        key = "returns" if metric == "return" else metric
-        curves.setdefault(summary["variant"], []).append(summary[key])
+        curves.setdefault(summary["variant"], []).append(run_metric(summary_path.parent, metric))
     fig, ax = plt.subplots(figsize=(6, 4))
     for variant, runs in sorted(curves.items()):
         length = min(len(r) for r in runs)
@@ -126,7 +128,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Figures of a DOVE run or sweep.")
     parser.add_argument("directory", type=Path)
     parser.add_argument("--sweep", action="store_true", help="the directory is a sweep: draw learning curves")
-    parser.add_argument("--metric", default="return", help="sweep metric: return or goal_steps")
+    parser.add_argument("--metric", default="return",
+                        help="sweep metric: a key of the runs' records (return, goal_steps, mean_x_velocity, ...)")
     args = parser.parse_args(argv)
     paths = [plot_sweep(args.directory, args.metric)] if args.sweep else plot_run(args.directory)
     for path in paths:

@@ -190,6 +190,15 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
     return summary
 
 
+def run_metric(run_dir: Path, metric: str) -> list[float]:
+    """`metric` in every episode of the run in `run_dir`: one key of its metrics.jsonl records."""
+    lines = (Path(run_dir) / "metrics.jsonl").read_text().splitlines()
+    rows = [json.loads(line) for line in lines]
+    if rows and metric not in rows[0]:
+        raise ValueError(f"metric {metric!r} is not in the records of {run_dir}; expected one of {sorted(rows[0])}")
+    return [float(row[metric]) for row in rows]
+
+
 def keep_freed_memory() -> bool:
     """Ask glibc (mallopt) to keep freed memory in this process instead of returning it to the OS, for
     the process's lifetime; False where that is not possible (not glibc). Process-wide, so only the

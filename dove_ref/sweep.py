@@ -23,7 +23,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from dove_ref.config import Config
-from dove_ref.runs import VARIANTS, Task, flag_type, keep_freed_memory, run
+from dove_ref.runs import VARIANTS, Task, flag_type, keep_freed_memory, run, run_metric
 from dove_ref.tasks import TASKS
 
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -93,6 +93,21 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
     return summaries
 
 
+def table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
+    """A Markdown table of a sweep's runs: per (variant, seed), the first episode with a reward, `metric`
+    (a key of the runs' records) in every episode, its mean over the last `last` episodes, and seconds."""
+    header = f"| variant | seed | first reward episode | {metric} per episode | mean, last {last} | seconds |"
+    rows = [header, "|---|---|---|---|---|---|"]
+    for summary in summaries:
+        values = run_metric(out / f"{summary['variant']}-seed{summary['seed']}", metric)
+        first = summary["first_reward_episode"] or "-"
+        per_episode = " ".join(f"{v:.3g}" for v in values)
+        tail = sum(values[-last:]) / len(values[-last:]) if values else float("nan")
+        rows.append(f"| {summary['variant']} | {summary['seed']} | {first} | {per_episode} | {tail:.3g} | "
+                    f"{summary['seconds']:.0f} |")
+    return "\n".join(rows)
+
+
 def _run_on_ray(args: list[tuple], address: str) -> None:
     try:
         import ray
@@ -130,6 +145,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--workers", type=int, help="parallel processes (default: all cores)")
     parser.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('auto', 'local' or host:port)")
     parser.add_argument("--out", type=Path, help="sweep directory (default runs/sweep-<task>)")
+    parser.add_argument("--metric", nargs="+", default=["return", "goal_steps"],
+                        help="record keys to tabulate (and plot) per run, e.g. mean_x_velocity for the hopper")
     parser.add_argument("--plot", action="store_true", help="draw learning curves (needs the 'plot' extra)")
     args = parser.parse_args(argv)
     try:
@@ -142,10 +159,15 @@ def main(argv: list[str] | None = None) -> list[dict]:
     out.mkdir(parents=True, exist_ok=True)
     summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
                       ray_address=args.ray)
+    try:  # a wrong key loses nothing: the runs are saved, and the same command prints at once
+        for metric in args.metric:
+            print(table(out, summaries, metric), flush=True)
+    except ValueError as err:
+        parser.error(str(err))
     if args.plot:
         from dove_ref.plots import plot_sweep
 
-        for metric in ("return", "goal_steps"):
+        for metric in args.metric:
             print(f"# wrote {plot_sweep(out, metric)}")
     return summaries
 

@@ -261,6 +261,18 @@ def test_initial_conditions_stay_in_the_observation_box_and_are_projected():
             np.testing.assert_allclose(radius, 1.0, rtol=0, atol=1e-15)
 
 
+def test_the_record_shows_how_many_initial_conditions_sit_on_the_observation_box():
+    """s0_at_bounds: 0 for unperturbed states inside the Box, 1 when the perturbation dwarfs the Box
+    (the clip then puts every initial condition on a bound)."""
+    env = Drift()
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-5.0, 5.0, (50, 2))
+    for scale, expected in ((0.0, 0.0), (1e6, 1.0)):
+        agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, perturb_scale=scale))
+        agent.memory = agent.memory.add(states, rng.uniform(-1, 1, (50, 1)), states, np.zeros(50))
+        assert agent.improve()["s0_at_bounds"] == expected
+
+
 def test_a_projection_of_the_wrong_shape_is_rejected():
     env = pendulum()
     agent = DOVE(env.observation_space, env.action_space, TINY, project_states=lambda s0: s0[:, :2])

@@ -16,7 +16,7 @@ import pytest
 from dove_ref import Config
 from dove_ref.checkpoint import load_checkpoint
 from dove_ref.runs import Task, keep_freed_memory, run
-from dove_ref.sweep import sweep
+from dove_ref.sweep import sweep, table
 from dove_ref.tasks import TASKS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,7 +66,8 @@ def test_run_directory_holds_the_documented_files(tmp_path):
     assert Config.from_dict(json.loads((tmp_path / "config.json").read_text())) == task.config
     rows = records(tmp_path)
     assert [r["episode"] for r in rows] == [1, 2, 3]
-    for key in ("return", "goal_steps", "seconds", "model_loss", "value_loss", "J", "sigma", "explained_variance"):
+    for key in ("return", "goal_steps", "seconds", "model_loss", "value_loss", "J", "sigma", "explained_variance",
+                "s0_at_bounds"):
         assert all(np.isfinite(r[key]) for r in rows), key
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert saved == summary and saved["returns"] == [r["return"] for r in rows]
@@ -86,6 +87,12 @@ def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path,
     assert summaries[0]["returns"] != summaries[1]["returns"]  # different seeds, different runs
     again = sweep("sparse_pendulum", ["dove", "dve"], [0, 1], tmp_path / "sweep", overrides=overrides, workers=2)
     assert again == summaries  # nothing re-ran: the summaries (with their timings) are the saved ones
+    rows = table(tmp_path / "sweep", summaries, "return").splitlines()
+    assert len(rows) == 2 + 4 and rows[5].startswith("| dve | 1 | ")
+    cells, returns = rows[5].split(" | "), summaries[3]["returns"]
+    assert cells[3] == " ".join(f"{r:.3g}" for r in returns) and cells[4] == f"{np.mean(returns):.3g}"
+    with pytest.raises(ValueError, match="metric 'no_such_key' is not in the records"):
+        table(tmp_path / "sweep", summaries, "no_such_key")
 
 
 def test_sweep_on_a_local_ray_instance(tmp_path):
@@ -193,3 +200,18 @@ def test_sweep_set_values_are_read_as_the_run_scripts_flags_and_checked_before_a
             main(["sparse_mountain_car", "--set", item, "--out", str(tmp_path)])
         assert message in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []  # nothing ran
+
+
+def test_the_sweep_command_prints_a_table_per_metric_and_names_a_wrong_one(capsys, tmp_path):
+    from dove_ref.sweep import main
+
+    argv = ["sparse_pendulum", "--variants", "dve", "--seeds", "0", "--episodes", "1", "--workers", "1",
+            "--out", str(tmp_path), "--set", *(f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}"
+                                                for k, v in TINY.items())]
+    main([*argv, "--metric", "return", "sigma"])
+    out = capsys.readouterr().out
+    assert "| variant | seed | first reward episode | return per episode |" in out
+    assert "| sigma per episode |" in out and "\n| dve | 0 | " in out
+    with pytest.raises(SystemExit):  # after the (skipped, finished) run: nothing is lost
+        main([*argv, "--metric", "sigmaa"])
+    assert "metric 'sigmaa' is not in the records" in capsys.readouterr().err
