@@ -21,7 +21,15 @@ from collections.abc import Callable
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_init, adam_step
-from dove_ref.checks import action_box, as_f64, box_space, check_loss, observation_bounds, observation_scale
+from dove_ref.checks import (
+    action_box,
+    as_f64,
+    box_space,
+    check_bounded,
+    check_loss,
+    observation_bounds,
+    observation_scale,
+)
 from dove_ref.config import Config
 from dove_ref.ensemble import fit_model
 from dove_ref.memory import Memory, initial_states
@@ -174,6 +182,8 @@ class DOVE:
         """B iterations of one policy step and one value step, eq. (6)."""
         cfg = self.config
         stats = np.empty((cfg.B, 3))
+        reward_scale = max(float(np.abs(self.memory.r).max()), cfg.reward_std_floor)
+        bound = cfg.divergence_factor * reward_scale / (1.0 - cfg.gamma)  # Config.divergence_factor
         for b in range(cfg.B):
             s0 = self.initial_states()
             if b == 0:  # V's output scale follows its targets (see value.rescale_value_output)
@@ -183,6 +193,10 @@ class DOVE:
             (self.policy, self.value, self.policy_opt, self.value_opt), stats[b] = policy_value_step(
                 self.policy, self.value, self.model, self.policy_opt, self.value_opt, s0, cfg, self.state_box
             )
+            check_bounded(stats[b, 0], bound, "policy objective J (eq. 5)",
+                          f"in policy step {b + 1} of episode {self.episode + 1}",
+                          f"divergence_factor {cfg.divergence_factor:g} x max(|r| in memory, reward_std_floor) "
+                          f"{reward_scale:.4g} / (1 - gamma) (a smaller value_lr or beta may keep J bounded)")
             if on_progress is not None and (b + 1) % 10 == 0:
                 on_progress("policy", b + 1, cfg.B)
         J, sigma, v_loss = stats.mean(axis=0)

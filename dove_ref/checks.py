@@ -12,7 +12,8 @@ from gymnasium import spaces
 
 
 class DivergenceError(FloatingPointError):
-    """A training loss or objective became non-finite; the run stops instead of logging NaNs."""
+    """A training loss or objective became non-finite, or grew past its bound; the run stops instead of
+    logging NaNs or numbers of no meaning."""
 
 
 def as_f64(x: object, name: str, shape: tuple[int | None, ...] | None = None) -> np.ndarray:
@@ -49,6 +50,14 @@ def check_loss(value: float, name: str, where: str) -> float:
     """Stop a run whose loss is non-finite, naming the loss."""
     if not np.isfinite(value):
         raise DivergenceError(f"{name} became non-finite ({value}) {where}; stopping the run")
+    return float(value)
+
+
+def check_bounded(value: float, bound: float, name: str, where: str, why: str) -> float:
+    """Stop a run whose objective grew past `bound` while staying finite, naming both (`why`: the bound's
+    definition)."""
+    if abs(value) > bound:
+        raise DivergenceError(f"{name} = {value:.4g} {where} exceeds {bound:.4g} = {why}; stopping the run")
     return float(value)
 
 

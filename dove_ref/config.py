@@ -102,6 +102,11 @@ class Config:
     value_std_floor: float = 1.0
     """V's output scaling is refitted every episode to the mean and std of the UCB targets (eq. 6), with
     std >= value_std_floor, preserving V (value.rescale_value_output): values of any size learn alike."""
+    divergence_factor: float = 1000.0
+    """Ours: a policy step whose J (eq. 5) exceeds divergence_factor * R / (1 - gamma) in absolute value,
+    R = max(largest absolute reward in memory, reward_std_floor), stops the run (DivergenceError): R / (1 -
+    gamma) bounds the discounted return that the data and the reward prior allow, and the factor leaves
+    room for the optimism. The task Configs' runs in the README stay below 4e4 (below 1/10 of the bound)."""
     # --- Adam (all networks) ---------------------------------------------------------------------------
     adam_beta1: float = 0.9
     """Adam's first-moment decay (PyTorch default)."""
@@ -133,6 +138,8 @@ class Config:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 < value < float("inf")):
                 raise ValueError(f"Config.{name}: expected a finite value > 0, got {value!r}")
+        if not self.divergence_factor > 0.0:  # inf turns the check off; NaN is rejected
+            raise ValueError(f"Config.divergence_factor: expected a value > 0, got {self.divergence_factor!r}")
         for name in ("perturb_scale", "squash_penalty"):
             if not 0.0 <= getattr(self, name) < float("inf"):
                 raise ValueError(f"Config.{name}: expected a finite value >= 0, got {getattr(self, name)!r}")

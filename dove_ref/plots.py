@@ -109,10 +109,10 @@ def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
         curves.setdefault(summary["variant"], []).append(run_metric(summary_path.parent, metric))
     fig, ax = plt.subplots(figsize=(6, 4))
     for variant, runs in sorted(curves.items()):
-        length = min(len(r) for r in runs)
-        data = np.array([r[:length] for r in runs], dtype=np.float64)
+        length = max(len(r) for r in runs)  # a run stopped early (diverged) leaves NaN after its last episode
+        data = np.array([r + [np.nan] * (length - len(r)) for r in runs], dtype=np.float64)
         episodes = np.arange(1, length + 1)
-        mean, std = data.mean(axis=0), data.std(axis=0)
+        mean, std = np.nanmean(data, axis=0), np.nanstd(data, axis=0)  # every column has a run
         ax.plot(episodes, mean, label=f"{variant} ({len(runs)} seeds)")
         ax.fill_between(episodes, mean - std, mean + std, alpha=0.25)
     ax.set(xlabel="episode", ylabel=metric, title=sweep_dir.name)

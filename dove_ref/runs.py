@@ -27,6 +27,7 @@ import numpy as np
 
 from dove_ref.agent import DOVE
 from dove_ref.checkpoint import load_checkpoint, save_checkpoint
+from dove_ref.checks import DivergenceError
 from dove_ref.config import Config, field_docs
 from dove_ref.maps import Plane, plane_maps
 
@@ -127,14 +128,17 @@ def _progress(phase: str, done: int, total: int) -> None:
         sys.stderr.flush()
 
 
-def summarize(task: Task, variant: str, cfg: Config, records: list[dict], seconds: float) -> dict:
-    """summary.json: first_reward_episode (first with any goal step, or None), returns, goal_steps."""
+def summarize(task: Task, variant: str, cfg: Config, records: list[dict], seconds: float,
+              stopped: str | None = None) -> dict:
+    """summary.json: first_reward_episode (first with any goal step, or None), returns, goal_steps, and
+    `stopped`: None, or the DivergenceError that ended the run (a stopped run counts as finished: run
+    again, it would diverge again, bit for bit)."""
     goal = [r["goal_steps"] for r in records]
     return {
         "task": task.name, "env_id": task.env_id, "variant": variant, "seed": cfg.seed, "episodes": len(records),
         "first_reward_episode": next((r["episode"] for r in records if r["goal_steps"] > 0), None),
         "returns": [r["return"] for r in records], "goal_steps": goal, "seconds": seconds,
-        "finished": len(records) >= cfg.K,
+        "finished": len(records) >= cfg.K or stopped is not None, "stopped": stopped,
     }
 
 
@@ -174,11 +178,16 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
             sys.stderr.write("\r" if sys.stderr.isatty() else "")
             print(format_record(record), flush=True)
 
-    remaining = cfg.K - agent.episode
-    if remaining > 0:
-        agent.train(env, remaining, on_episode=on_episode, on_progress=None if quiet else _progress,
-                    info_keys=task.info_keys)
-    summary = summarize(task, variant, cfg, records, time.perf_counter() - start)
+    remaining, stopped = cfg.K - agent.episode, None
+    try:
+        if remaining > 0:
+            agent.train(env, remaining, on_episode=on_episode, on_progress=None if quiet else _progress,
+                        info_keys=task.info_keys)
+    except DivergenceError as err:  # the run directory keeps the episodes before it
+        stopped = str(err)
+        if not quiet:
+            print(f"# stopped: {stopped}", flush=True)
+    summary = summarize(task, variant, cfg, records, time.perf_counter() - start, stopped)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if plot:
         from dove_ref.plots import plot_run
@@ -228,6 +237,8 @@ def main(task: Task, argv: list[str] | None = None) -> dict:
     cfg = config_from_args(task, args)
     out = args.out or default_run_dir(task, args.variant, cfg)
     summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume, quiet=args.quiet)
+    if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
+        raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)
     if not args.quiet:
         print(f"# first_reward_episode={summary['first_reward_episode']} "
               f"final_goal_steps={summary['goal_steps'][-1] if summary['goal_steps'] else None} "

@@ -86,8 +86,10 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
         with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
                                  initializer=_init_worker, initargs=(os.getpid(),)) as pool:
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
+                final = f"{summary['returns'][-1]:.4g}" if summary["returns"] else None
+                stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
                 print(f"# done {v} seed {s}: first_reward_episode={summary['first_reward_episode']} "
-                      f"final_return={summary['returns'][-1]:.4g}", flush=True)
+                      f"final_return={final}{stopped}", flush=True)
     summaries = [json.loads((d / "summary.json").read_text()) for _, _, d in jobs]
     (out / "summary.json").write_text(json.dumps(summaries, indent=2) + "\n")
     return summaries
@@ -95,13 +97,14 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
 
 def table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
     """A Markdown table of a sweep's runs: per (variant, seed), the first episode with a reward, `metric`
-    (a key of the runs' records) in every episode, its mean over the last `last` episodes, and seconds."""
+    (a key of the runs' records) in every episode, its mean over the last `last` episodes, and seconds.
+    A run stopped by a DivergenceError says so after its last episode."""
     header = f"| variant | seed | first reward episode | {metric} per episode | mean, last {last} | seconds |"
     rows = [header, "|---|---|---|---|---|---|"]
     for summary in summaries:
         values = run_metric(out / f"{summary['variant']}-seed{summary['seed']}", metric)
         first = summary["first_reward_episode"] or "-"
-        per_episode = " ".join(f"{v:.3g}" for v in values)
+        per_episode = " ".join(f"{v:.3g}" for v in values) + (" (stopped: diverged)" if summary.get("stopped") else "")
         tail = sum(values[-last:]) / len(values[-last:]) if values else float("nan")
         rows.append(f"| {summary['variant']} | {summary['seed']} | {first} | {per_episode} | {tail:.3g} | "
                     f"{summary['seconds']:.0f} |")

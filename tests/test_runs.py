@@ -215,3 +215,22 @@ def test_the_sweep_command_prints_a_table_per_metric_and_names_a_wrong_one(capsy
     with pytest.raises(SystemExit):  # after the (skipped, finished) run: nothing is lost
         main([*argv, "--metric", "sigmaa"])
     assert "metric 'sigmaa' is not in the records" in capsys.readouterr().err
+
+
+def test_a_diverging_run_stops_with_its_message_and_a_sweep_goes_on(tmp_path):
+    """Config.divergence_factor tiny: the first policy step's J is past the bound. The run directory
+    keeps a summary that says why (finished: run again, it would diverge again); the example's command
+    line exits with the message; a sweep records the stop and tabulates the run."""
+    from dove_ref.runs import main
+
+    task = tiny_task()
+    summary = run(task, dataclasses.replace(task.config, divergence_factor=1e-12), tmp_path / "run", quiet=True)
+    assert summary["episodes"] == 0 and summary["finished"]
+    assert summary["stopped"].startswith("policy objective J (eq. 5) = ")
+    assert json.loads((tmp_path / "run" / "summary.json").read_text()) == summary
+    with pytest.raises(SystemExit, match=r"^# stopped: policy objective J \(eq. 5\)"):
+        main(task, ["--divergence_factor", "1e-12", "--out", str(tmp_path / "cli"), "--quiet"])
+    summaries = sweep("sparse_pendulum", ["dve"], [0], tmp_path / "sweep", workers=1,
+                      overrides={"K": 2, **TINY, "divergence_factor": 1e-12})
+    assert summaries[0]["finished"] and summaries[0]["stopped"].startswith("policy objective J (eq. 5) = ")
+    assert "| dve | 0 | - |  (stopped: diverged) |" in table(tmp_path / "sweep", summaries, "return")
