@@ -58,8 +58,13 @@ def _stop_with(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def is_finished(run_dir: Path) -> bool:
-    path = run_dir / "summary.json"
+def run_dir(out: Path, variant: str, seed: int) -> Path:
+    """Where a sweep in `out` keeps the run of (variant, seed): OUT/<variant>-seed<seed>."""
+    return out / f"{variant}-seed{seed}"
+
+
+def is_finished(directory: Path) -> bool:
+    path = directory / "summary.json"
     return path.exists() and json.loads(path.read_text()).get("finished", False)
 
 
@@ -69,7 +74,7 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
     if task_name not in TASKS:
         raise ValueError(f"unknown task {task_name!r}; expected one of {sorted(TASKS)}")
     overrides = overrides or {}
-    jobs = [(v, s, out / f"{v}-seed{s}") for v in variants for s in seeds]
+    jobs = [(v, s, run_dir(out, v, s)) for v in variants for s in seeds]
     todo = [(v, s, d) for v, s, d in jobs if not is_finished(d)]
     for v, s, d in jobs:
         print(f"# {v} seed {s}: {'to run' if (v, s, d) in todo else 'finished, skipped'} ({d})", flush=True)
@@ -102,7 +107,7 @@ def table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
     header = f"| variant | seed | first reward episode | {metric} per episode | mean, last {last} | seconds |"
     rows = [header, "|---|---|---|---|---|---|"]
     for summary in summaries:
-        values = run_metric(out / f"{summary['variant']}-seed{summary['seed']}", metric)
+        values = run_metric(run_dir(out, summary["variant"], summary["seed"]), metric)
         first = summary["first_reward_episode"] or "-"
         per_episode = " ".join(f"{v:.3g}" for v in values) + (" (stopped: diverged)" if summary.get("stopped") else "")
         tail = sum(values[-last:]) / len(values[-last:]) if values else float("nan")
