@@ -168,7 +168,9 @@ class DOVE:
         then mapped by `project_states` if given, else clipped to the observation Box where bounded:
         a perturbed state must still be one the env can be in, or the models are never corrected there."""
         cfg = self.config
-        s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor)
+        s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor,
+                            cap=cfg.perturb_cap * self.obs_scale,
+                            unperturbed=round(cfg.unperturbed_fraction * cfg.batch_size))
         if self.project_states is None:
             return np.clip(s0, self.obs_low, self.obs_high)
         return as_f64(self.project_states(s0), "project_states(s0)", s0.shape)

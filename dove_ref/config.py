@@ -53,6 +53,14 @@ class Config:
     perturb_floor: float = 0.05
     """spread = max(std(memory), perturb_floor * observation scale), so a memory of one state at rest
     still gives initial conditions around it (observation scale: half the Box range, or 1 if infinite)."""
+    perturb_cap: float = float("inf")
+    """Ours, not the paper's: the perturbation's std per dimension is at most perturb_cap * observation
+    scale (memory.py). inf (default): no cap. On the car, once memory spans the valley, perturb_scale 4
+    gives a std wider than the Box and 90% of the initial conditions lie on its bounds; capped at 0.25,
+    fewer seeds reach the goal and more of those that do stay (README, "Initial conditions ...")."""
+    unperturbed_fraction: float = 0.0
+    """Ours, not the paper's: this fraction of each batch of initial conditions (rounded to rows) are
+    states of memory themselves, the rest perturbed as above; 0 (default): all perturbed (Algorithm 1)."""
     # --- Model learning, eq. (1) -----------------------------------------------------------------------
     model_hidden: tuple[int, ...] = (128, 128)
     """Hidden widths of each particle's network g_i = {f_i, r_i}, eq. (1)."""
@@ -138,8 +146,13 @@ class Config:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 < value < float("inf")):
                 raise ValueError(f"Config.{name}: expected a finite value > 0, got {value!r}")
-        if not self.divergence_factor > 0.0:  # inf turns the check off; NaN is rejected
-            raise ValueError(f"Config.divergence_factor: expected a value > 0, got {self.divergence_factor!r}")
+        for name in ("divergence_factor", "perturb_cap"):  # inf turns the check or the cap off; NaN is rejected
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"Config.{name}: expected a value > 0 (inf: off), got {getattr(self, name)!r}")
+        if not 0.0 <= self.unperturbed_fraction <= 1.0:
+            raise ValueError(
+                f"Config.unperturbed_fraction: expected a value in [0, 1], got {self.unperturbed_fraction!r}"
+            )
         for name in ("perturb_scale", "squash_penalty"):
             if not 0.0 <= getattr(self, name) < float("inf"):
                 raise ValueError(f"Config.{name}: expected a finite value >= 0, got {getattr(self, name)!r}")

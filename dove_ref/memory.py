@@ -4,11 +4,14 @@ Memory is an immutable record of transitions (s_t, a_t, s_{t+1}, r_t); `add` ret
 Initial conditions for the policy and value rollouts are "sampled from D and perturbed locally"
 (Algorithm 1, section 6):
 
-    s0 = s + perturb_scale * spread * xi,   s ~ U(D),  xi ~ N(0, I),
-    spread = max(std(D), floor)             (per dimension)
+    s0 = s + std * xi,   s ~ U(D),  xi ~ N(0, I),
+    std = min(perturb_scale * max(std(D), floor), cap)          (per dimension)
 
 The floor matters after a first episode spent at rest: D then holds one state, std(D) = 0, and without
-it every rollout would start from that one state.
+it every rollout would start from that one state. The cap (ours, none by default) keeps the noise
+within the Box once std(D) spans it, and the first `unperturbed` rows of a batch (ours, 0 by default)
+are states of D themselves. Their noise is drawn all the same and set to 0, so every other row gets the
+draws it would get without them.
 """
 
 from __future__ import annotations
@@ -65,11 +68,17 @@ def initial_states(
     batch_size: int,
     perturb_scale: float,
     floor: np.ndarray,
+    cap: np.ndarray | float = np.inf,
+    unperturbed: int = 0,
 ) -> np.ndarray:
-    """Initial conditions s0 (batch_size, n): states of D, perturbed locally (see module docstring)."""
+    """Initial conditions s0 (batch_size, n): states of D, perturbed locally (see module docstring).
+    floor and cap are per dimension, (n,) or scalars; unperturbed is a number of rows (0..batch_size)."""
     if len(memory) == 0:
         raise ValueError("initial_states: memory is empty; collect an episode first")
+    if not 0 <= unperturbed <= batch_size:
+        raise ValueError(f"initial_states: unperturbed must be in [0, {batch_size}] rows, got {unperturbed}")
     idx = rng.integers(len(memory), size=batch_size)
-    spread = np.maximum(memory.s.std(axis=0), floor)
+    std = np.minimum(perturb_scale * np.maximum(memory.s.std(axis=0), floor), cap)
     noise = rng.standard_normal((batch_size, memory.s.shape[1]))
-    return memory.s[idx] + perturb_scale * spread * noise
+    noise[:unperturbed] = 0.0
+    return memory.s[idx] + std * noise

@@ -273,6 +273,21 @@ def test_the_record_shows_how_many_initial_conditions_sit_on_the_observation_box
         assert agent.improve()["s0_at_bounds"] == expected
 
 
+def test_the_config_caps_the_perturbation_and_leaves_a_share_of_each_batch_unperturbed():
+    """Config.perturb_cap in units of the observation scale (Drift's Box: half-range 10), and
+    Config.unperturbed_fraction of batch_size = 8 rows (rounded: 0.3 -> 2)."""
+    env = Drift()
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-5.0, 5.0, (50, 2))
+    cfg = dataclasses.replace(TINY, perturb_scale=100.0, perturb_cap=1e-3, unperturbed_fraction=0.3)
+    agent = DOVE(env.observation_space, env.action_space, cfg)
+    agent.memory = agent.memory.add(states, rng.uniform(-1, 1, (50, 1)), states, np.zeros(50))
+    s0 = agent.initial_states()
+    nearest = np.abs(s0[:, None, :] - states[None]).max(axis=2).min(axis=1)  # to the closest memory state
+    assert np.all(nearest[:2] == 0.0) and np.all(nearest[2:] > 0.0)
+    assert nearest.max() < 1e-2 * 5  # std 1e-3 x 10 = 1e-2: within 5 std of their states of memory
+
+
 def test_a_projection_of_the_wrong_shape_is_rejected():
     env = pendulum()
     agent = DOVE(env.observation_space, env.action_space, TINY, project_states=lambda s0: s0[:, :2])

@@ -100,8 +100,13 @@ def test_every_field_has_a_docstring_in_the_source():
         ({"seed": -1}, r"Config.seed"),
         ({"clip_rollout_states": 1}, r"Config.clip_rollout_states: expected True or False, got 1"),
         ({"clip_rollout_states": "false"}, r"Config.clip_rollout_states"),
-        ({"divergence_factor": 0.0}, r"Config.divergence_factor: expected a value > 0, got 0.0"),
+        ({"divergence_factor": 0.0}, r"Config.divergence_factor: expected a value > 0 \(inf: off\), got 0.0"),
         ({"divergence_factor": float("nan")}, r"Config.divergence_factor"),
+        ({"perturb_cap": 0.0}, r"Config.perturb_cap: expected a value > 0 \(inf: off\), got 0.0"),
+        ({"perturb_cap": float("nan")}, r"Config.perturb_cap"),
+        ({"unperturbed_fraction": 1.5}, r"Config.unperturbed_fraction: expected a value in \[0, 1\], got 1.5"),
+        ({"unperturbed_fraction": -0.1}, r"Config.unperturbed_fraction"),
+        ({"unperturbed_fraction": float("nan")}, r"Config.unperturbed_fraction"),
     ],
 )
 def test_bad_values_raise_a_clear_value_error(overrides, match):
@@ -112,3 +117,5 @@ def test_bad_values_raise_a_clear_value_error(overrides, match):
 def test_boundary_values_are_accepted():
     Config(beta=0.0, gamma=0.0, M=1, T=1, perturb_scale=0.0, policy_hidden=(), N=1)
     Config(divergence_factor=float("inf"))  # the check off
+    Config(perturb_cap=float("inf"), unperturbed_fraction=0.0)  # the defaults: Algorithm 1's draws
+    Config(perturb_cap=1e-9, unperturbed_fraction=1.0)

@@ -118,6 +118,33 @@ def test_spread_of_a_varied_memory_is_its_own_std():
     np.testing.assert_allclose(offsets.std(), 0.1 * 5.0, rtol=0.015)
 
 
+@given(seed=seeds, k=st.integers(1, 10), batch=st.integers(1, 8), unperturbed=st.integers(0, 8))
+def test_a_cap_and_unperturbed_rows_change_only_what_they_name(seed, k, batch, unperturbed):
+    """The first `unperturbed` rows are states of D, the others the uncapped draw's own states, with the
+    noise std at most `cap`: capping and unperturbed rows draw from the RNG as the plain draw does."""
+    unperturbed = min(unperturbed, batch)
+    memory = filled(np.random.default_rng(seed), k)
+    floor, cap = np.full(3, 0.05), np.array([np.inf, 0.3, 1e-3])
+    plain = initial_states(memory, np.random.default_rng(seed + 1), batch, 2.0, floor)
+    s0 = initial_states(memory, np.random.default_rng(seed + 1), batch, 2.0, floor, cap, unperturbed)
+    rng = np.random.default_rng(seed + 1)
+    idx = rng.integers(k, size=batch)
+    noise = rng.standard_normal((batch, 3))
+    np.testing.assert_array_equal(plain, memory.s[idx] + 2.0 * np.maximum(memory.s.std(axis=0), floor) * noise)
+    np.testing.assert_array_equal(s0[:unperturbed], memory.s[idx[:unperturbed]])
+    rest = slice(unperturbed, batch)
+    np.testing.assert_array_equal(s0[rest, 0], plain[rest, 0])  # cap inf: the uncapped draw
+    std = np.minimum(2.0 * np.maximum(memory.s.std(axis=0), floor), cap)
+    np.testing.assert_array_equal(s0[rest], memory.s[idx[rest]] + std * noise[rest])
+    assert std[2] == 1e-3 and std[0] >= 0.1  # the cap binds where it is below 2 x the floor, and only there
+
+
+def test_more_unperturbed_rows_than_the_batch_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"unperturbed must be in \[0, 4\] rows, got 5"):
+        initial_states(filled(np.random.default_rng(0), 3), np.random.default_rng(0), 4, 1.0, np.ones(3),
+                       unperturbed=5)
+
+
 def test_initial_states_from_an_empty_memory_is_a_clear_error():
     with pytest.raises(ValueError, match="memory is empty"):
         initial_states(Memory.empty(2, 1), np.random.default_rng(0), 4, 1.0, np.ones(2))
