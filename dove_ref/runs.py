@@ -98,7 +98,8 @@ def build_parser(task: Task) -> argparse.ArgumentParser:
         if field.name == "K":
             continue
         default = getattr(task.config, field.name)
-        parser.add_argument(f"--{field.name}", type=flag_type(default), help=f"{docs[field.name]} (default {default})")
+        doc = docs[field.name].replace("%", "%%")  # argparse formats help strings with %
+        parser.add_argument(f"--{field.name}", type=flag_type(default), help=f"{doc} (default {default})")
     return parser
 
 

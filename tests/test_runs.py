@@ -187,6 +187,18 @@ def test_a_boolean_config_flag_reads_true_and_false_and_rejects_anything_else(ca
     assert "expected true or false, got 'yes'" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_every_run_script_prints_its_help_with_every_config_field(name, capsys):
+    """--help formats each Config field's docstring (a '%' in one once broke argparse's formatting)."""
+    from dove_ref.runs import build_parser
+
+    with pytest.raises(SystemExit) as exit_info:
+        build_parser(TASKS[name]).parse_args(["--help"])
+    out = capsys.readouterr().out
+    assert exit_info.value.code == 0
+    assert "--perturb_cap" in out and "90% of the initial conditions" in " ".join(out.split())
+
+
 def test_sweep_set_values_are_read_as_the_run_scripts_flags_and_checked_before_any_run(capsys, tmp_path):
     from dove_ref.sweep import main, parse_overrides
 
