@@ -16,6 +16,10 @@ from dove_ref.tasks import TASKS
 MUJOCO_TASKS = ["reacher_mujoco", "hopper_mujoco", "half_cheetah_mujoco"]
 
 if __name__ == "__main__":
+    usage = f"usage: python examples/mujoco_tasks.py {{{','.join(MUJOCO_TASKS)}}} [flags]"
+    if sys.argv[1:2] in (["-h"], ["--help"]):
+        print(f"{usage}\n\n{__doc__}flags: python examples/mujoco_tasks.py TASK --help")
+        sys.exit(0)
     if len(sys.argv) < 2 or sys.argv[1] not in MUJOCO_TASKS:
-        sys.exit(f"usage: python examples/mujoco_tasks.py {{{','.join(MUJOCO_TASKS)}}} [flags]")
+        sys.exit(usage)
     main(TASKS[sys.argv[1]], sys.argv[2:])

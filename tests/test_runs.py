@@ -124,6 +124,14 @@ def test_the_mujoco_example_runs_reacher_v5(tmp_path):
     assert summary["episodes"] == 1 and summary["env_id"] == "Reacher-v5"
 
 
+def test_the_mujoco_example_prints_its_usage_without_mujoco():
+    script = str(ROOT / "examples" / "mujoco_tasks.py")
+    helped = subprocess.run([sys.executable, script, "--help"], capture_output=True, text=True)
+    assert helped.returncode == 0 and "reacher_mujoco" in helped.stdout and "TASK --help" in helped.stdout
+    wrong = subprocess.run([sys.executable, script, "pendulum"], capture_output=True, text=True)
+    assert wrong.returncode == 1 and wrong.stderr.startswith("usage: python examples/mujoco_tasks.py")
+
+
 def test_random_baseline_prints_a_line_per_seed():
     out = subprocess.run([sys.executable, str(ROOT / "examples" / "random_baseline.py"), "sparse_pendulum",
                           "--episodes", "2", "--seeds", "0", "1"], capture_output=True, text=True, check=True).stdout
