@@ -36,7 +36,7 @@ from dove_ref.memory import Memory, initial_states
 from dove_ref.mlp import Params, forward, predict, trainable_keys
 from dove_ref.networks import init_model, init_policy, init_value, squash_penalty
 from dove_ref.rollout import StateBox, ucb_returns, ucb_rollout, ucb_rollout_backward
-from dove_ref.value import explained_variance, rescale_value_output, value_loss
+from dove_ref.value import explained_variance, rescale_value_output, value_loop_gain, value_loss
 
 Progress = Callable[[str, int, int], None]
 """on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
@@ -203,12 +203,14 @@ class DOVE:
                 on_progress("policy", b + 1, cfg.B)
         J, sigma, v_loss = stats.mean(axis=0)
         # V against fresh targets on the last batch (no new draw: the RNG streams are untouched)
-        target = ucb_returns(self.policy, self.model, self.value, s0, **self.rollout_kwargs).ucb
-        ev = explained_variance(predict(self.value, s0)[:, 0], target, cfg.value_std_floor)
+        fresh = ucb_returns(self.policy, self.model, self.value, s0, **self.rollout_kwargs)
+        v0 = predict(self.value, s0)[:, 0]
+        ev = explained_variance(v0, fresh.ucb, cfg.value_std_floor)
+        gain = value_loop_gain(v0, fresh.v_T, cfg.gamma**cfg.T, cfg.beta)
         # perturbations wider than the Box pile up on its bounds, where the env may never go
         at_bounds = float(np.mean(np.any((s0 <= self.obs_low) | (s0 >= self.obs_high), axis=1)))
         return {"J": float(J), "sigma": float(sigma), "value_loss": float(v_loss), "explained_variance": ev,
-                "s0_at_bounds": at_bounds}
+                "s0_at_bounds": at_bounds, "value_loop_gain": gain}
 
     def train(
         self,
@@ -224,7 +226,8 @@ class DOVE:
         A record holds episode (1-based), return, steps, goal_steps, mean_<key> for `info_keys`,
         model_loss, J, sigma, value_loss, explained_variance (of V on fresh UCB targets after the
         episode's B iterations, value.explained_variance), s0_at_bounds (the fraction of the last batch's
-        initial conditions with a coordinate on a bound of the observation Box) and seconds;
+        initial conditions with a coordinate on a bound of the observation Box), value_loop_gain (on
+        that batch, value.value_loop_gain: above 1, V's own spread inflates its targets) and seconds;
         `on_episode(record)` is called after each.
         """
         self._check_env(env)

@@ -28,13 +28,15 @@ from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, pr
 
 
 class Rollout(NamedTuple):
-    """Outputs of eqs. (3)-(5): eta (M, B), mu (B,), sigma (B,), ucb (B,), J = mean(ucb)."""
+    """Outputs of eqs. (3)-(5): eta (M, B), mu (B,), sigma (B,), ucb (B,), J = mean(ucb), and the
+    terminal values V(s_{i,T}) (M, B) inside eta (eq. 3)."""
 
     eta: np.ndarray
     mu: np.ndarray
     sigma: np.ndarray
     ucb: np.ndarray
     J: float
+    v_T: np.ndarray
 
 
 class RolloutCache(NamedTuple):
@@ -132,7 +134,7 @@ def _rollout(
     cache = None
     if keep_cache:
         cache = RolloutCache(tuple(policy_caches), tuple(model_caches), v_cache, gamma, beta, tuple(inside))
-    return Rollout(eta, mu, sigma, ucb, float(ucb.mean())), cache
+    return Rollout(eta, mu, sigma, ucb, float(ucb.mean()), v[..., 0]), cache
 
 
 def ucb_rollout_backward(

@@ -59,3 +59,20 @@ def explained_variance(v: np.ndarray, target: np.ndarray, std_floor: float) -> f
         raise ValueError(f"explained_variance: expected v and target of one shape (B,), got {v.shape}, {target.shape}")
     std = max(float(target.std()), std_floor)
     return 1.0 - float(np.var(target - v)) / std**2
+
+
+def value_loop_gain(v0: np.ndarray, v_T: np.ndarray, discount: float, beta: float) -> float:
+    """The factor by which one value step would multiply V if every reward were 0: the least-squares G
+    with G V(s0_b) ~ discount * (mean_i V(s_T,i) + beta std_i V(s_T,i)), v0 (B,), v_T (M, B) from the
+    rollout, discount = gamma^T; nan if V(s0) is 0 on the whole batch.
+
+    The UCB target (eq. 5) holds beta times the particles' spread of gamma^T V(s_T): V's own spread
+    raises its targets. Below 1 the value iteration contracts (beta = 0: G is about gamma^T); above 1
+    the optimism feeds on itself and V grows geometrically, until the run diverges. Ours.
+    """
+    if v0.ndim != 1 or v_T.ndim != 2 or v_T.shape[1] != v0.shape[0]:
+        raise ValueError(f"value_loop_gain: expected v0 (B,) and v_T (M, B), got {v0.shape}, {v_T.shape}")
+    norm = float(v0 @ v0)
+    if not norm > 0.0:
+        return float("nan")
+    return discount * float(v0 @ (v_T.mean(axis=0) + beta * v_T.std(axis=0))) / norm

@@ -28,10 +28,10 @@ def member(model: dict, i: int) -> dict:
 
 
 def naive_rollout(policy, model, value, s0, *, T, gamma, beta, eps_sigma, state_box=None):
-    """eta (M, B), mu, sigma, ucb (B,) of eqs. (3)-(5), one particle, one state, one step at a time;
-    each predicted state clipped to state_box = (low, high) if given."""
+    """eta (M, B), mu, sigma, ucb (B,) of eqs. (3)-(5) and the terminal values V(s_T) (M, B), one
+    particle, one state, one step at a time; each predicted state clipped to state_box = (low, high) if given."""
     M, (B, n) = model["W0"].shape[0], s0.shape
-    eta = np.zeros((M, B))
+    eta, v_T = np.zeros((M, B)), np.zeros((M, B))
     for i in range(M):
         g_i = member(model, i)
         for b in range(B):
@@ -43,12 +43,13 @@ def naive_rollout(policy, model, value, s0, *, T, gamma, beta, eps_sigma, state_
                 s = s + y[:n]
                 if state_box is not None:
                     s = np.array([min(max(x, lo), hi) for x, lo, hi in zip(s, *state_box, strict=True)])
-            eta[i, b] = ret + gamma**T * forward(value, s)[0][0]
+            v_T[i, b] = forward(value, s)[0][0]
+            eta[i, b] = ret + gamma**T * v_T[i, b]
     mu, sigma = np.zeros(B), np.zeros(B)
     for b in range(B):
         mu[b] = sum(eta[i, b] for i in range(M)) / M
         sigma[b] = math.sqrt(sum((eta[i, b] - mu[b]) ** 2 for i in range(M)) / M + eps_sigma)
-    return eta, mu, sigma, mu + beta * sigma
+    return eta, mu, sigma, mu + beta * sigma, v_T
 
 
 @given(
@@ -68,17 +69,18 @@ def test_vectorised_rollout_equals_naive_loop(seed, n, m, hidden, acts, M, B, T,
     box = (np.where(bounded, -0.5, -np.inf), np.where(bounded, 0.5, np.inf)) if boxed else None
     kw = {"T": T, "gamma": gamma, "beta": beta, "eps_sigma": eps_sigma, "state_box": box}
     out, _ = ucb_rollout(policy, model, value, s0, **kw)
-    eta, mu, sigma, ucb = naive_rollout(policy, model, value, s0, **kw)
-    assert out.eta.shape == (M, B) and out.mu.shape == out.sigma.shape == out.ucb.shape == (B,)
+    eta, mu, sigma, ucb, v_T = naive_rollout(policy, model, value, s0, **kw)
+    assert out.eta.shape == out.v_T.shape == (M, B) and out.mu.shape == out.sigma.shape == out.ucb.shape == (B,)
     # rtol only, no atol; values that are 0 by construction (gamma = 0 terms) are exactly 0 in both
     np.testing.assert_allclose(out.eta, eta, rtol=1e-12)
     np.testing.assert_allclose(out.mu, mu, rtol=1e-12)
     np.testing.assert_allclose(out.sigma, sigma, rtol=1e-12)
     np.testing.assert_allclose(out.ucb, ucb, rtol=1e-12)
     np.testing.assert_allclose(out.J, sum(ucb) / B, rtol=1e-12)
+    np.testing.assert_allclose(out.v_T, v_T, rtol=1e-12)
     # the cache-free rollout of the value step's target computes the same numbers, bit for bit
     plain = ucb_returns(policy, model, value, s0, **kw)
-    for name in ("eta", "mu", "sigma", "ucb"):
+    for name in ("eta", "mu", "sigma", "ucb", "v_T"):
         np.testing.assert_array_equal(getattr(plain, name), getattr(out, name), err_msg=name)
     assert plain.J == out.J
 

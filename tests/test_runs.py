@@ -67,7 +67,7 @@ def test_run_directory_holds_the_documented_files(tmp_path):
     rows = records(tmp_path)
     assert [r["episode"] for r in rows] == [1, 2, 3]
     for key in ("return", "goal_steps", "seconds", "model_loss", "value_loss", "J", "sigma", "explained_variance",
-                "s0_at_bounds"):
+                "s0_at_bounds", "value_loop_gain"):
         assert all(np.isfinite(r[key]) for r in rows), key
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert saved == summary and saved["returns"] == [r["return"] for r in rows]

@@ -1,5 +1,6 @@
-"""V's output rescaling (value.rescale_value_output) changes the scaling, never the function; and the
-explained variance that shows whether V follows its targets at all (value.explained_variance)."""
+"""V's output rescaling (value.rescale_value_output) changes the scaling, never the function; the
+explained variance that shows whether V follows its targets at all (value.explained_variance); and the
+loop gain of the optimistic value iteration (value.value_loop_gain)."""
 
 import numpy as np
 import pytest
@@ -7,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from dove_ref import mlp
-from dove_ref.value import explained_variance, rescale_value_output
+from dove_ref.value import explained_variance, rescale_value_output, value_loop_gain
 
 
 @given(
@@ -55,3 +56,26 @@ def test_explained_variance_uses_the_floor_for_constant_targets_and_checks_shape
     assert explained_variance(np.array([1.0, 3.0]), np.array([2.0, 2.0]), 2.0) == 1.0 - 1.0 / 4.0
     with pytest.raises(ValueError, match="one shape"):
         explained_variance(np.zeros(3), np.zeros(4), 1.0)
+
+
+@given(seed=st.integers(0, 2**32 - 1), M=st.integers(1, 6), B=st.integers(1, 10), scale=st.floats(-3.0, 3.0),
+       discount=st.floats(0.0, 1.0), beta=st.floats(0.0, 5.0))
+def test_the_loop_gain_is_the_least_squares_factor_of_the_optimistic_target(seed, M, B, scale, discount, beta):
+    """V(s_T,i) = scale V(s0) + d_i with sum_i d_i = 0 and std_i d = |V(s0)| (particles about the mean):
+    the target is discount (scale + beta) V(s0) exactly where V(s0) > 0, and the gain discount (scale +
+    beta) when V(s0) > 0 throughout; beta = 0 leaves discount * scale."""
+    rng = np.random.default_rng(seed)
+    v0 = rng.uniform(0.5, 3.0, B)
+    signs = np.where(np.arange(M) % 2 == 0, 1.0, -1.0) if M % 2 == 0 else None
+    if signs is None:  # odd M: one particle at the mean, the others +-, scaled so that std_i d = |v0|
+        signs = np.concatenate([[0.0], np.where(np.arange(M - 1) % 2 == 0, 1.0, -1.0)])
+    signs = signs / signs.std() if M > 1 else signs
+    v_T = scale * v0 + signs[:, None] * v0 if M > 1 else np.broadcast_to(scale * v0, (1, B))
+    expected = discount * (scale + (beta if M > 1 else 0.0))
+    np.testing.assert_allclose(value_loop_gain(v0, v_T, discount, beta), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_the_loop_gain_of_a_zero_value_is_nan_and_wrong_shapes_are_rejected():
+    assert np.isnan(value_loop_gain(np.zeros(3), np.ones((2, 3)), 0.9, 2.0))
+    with pytest.raises(ValueError, match=r"expected v0 \(B,\) and v_T \(M, B\), got \(3,\), \(2, 4\)"):
+        value_loop_gain(np.ones(3), np.ones((2, 4)), 0.9, 2.0)
