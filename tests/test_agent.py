@@ -285,7 +285,8 @@ def test_the_config_caps_the_perturbation_and_leaves_a_share_of_each_batch_unper
     s0 = agent.initial_states()
     nearest = np.abs(s0[:, None, :] - states[None]).max(axis=2).min(axis=1)  # to the closest memory state
     assert np.all(nearest[:2] == 0.0) and np.all(nearest[2:] > 0.0)
-    assert nearest.max() < 1e-2 * 5  # std 1e-3 x 10 = 1e-2: within 5 std of their states of memory
+    offsets = s0[2:] - states[np.abs(s0[2:, None, :] - states[None]).max(axis=2).argmin(axis=1)]
+    assert 3e-3 < offsets.std() < 3e-2  # std 1e-3 x the observation scale 10 (12 draws: 6.4e-3), not 1e-3
 
 
 def test_a_projection_of_the_wrong_shape_is_rejected():
