@@ -66,9 +66,10 @@ def value_loop_gain(v0: np.ndarray, v_T: np.ndarray, discount: float, beta: floa
     with G V(s0_b) ~ discount * (mean_i V(s_T,i) + beta std_i V(s_T,i)), v0 (B,), v_T (M, B) from the
     rollout, discount = gamma^T; nan if V(s0) is 0 on the whole batch.
 
-    The UCB target (eq. 5) holds beta times the particles' spread of gamma^T V(s_T): V's own spread
-    raises its targets. Below 1 the value iteration contracts (beta = 0: G is about gamma^T); above 1
-    the optimism feeds on itself and V grows geometrically, until the run diverges. Ours.
+    The UCB target of eq. (6) holds beta times the particles' spread of gamma^T V(s_T) (eqs. 3-5): V's
+    own spread raises its targets. Below 1 the value iteration contracts (beta = 0: G is gamma^T times
+    the ratio of V at the rollouts' ends to V at their starts); above 1 the optimism feeds on itself and
+    V grows geometrically, until the run diverges. A diagnostic of ours, not the paper's.
     """
     if v0.ndim != 1 or v_T.ndim != 2 or v_T.shape[1] != v0.shape[0]:
         raise ValueError(f"value_loop_gain: expected v0 (B,) and v_T (M, B), got {v0.shape}, {v_T.shape}")
