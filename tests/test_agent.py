@@ -283,9 +283,10 @@ def test_the_config_caps_the_perturbation_and_leaves_a_share_of_each_batch_unper
     agent = DOVE(env.observation_space, env.action_space, cfg)
     agent.memory = agent.memory.add(states, rng.uniform(-1, 1, (50, 1)), states, np.zeros(50))
     s0 = agent.initial_states()
-    nearest = np.abs(s0[:, None, :] - states[None]).max(axis=2).min(axis=1)  # to the closest memory state
+    distance = np.abs(s0[:, None, :] - states[None]).max(axis=2)  # (8, 50): to every memory state
+    nearest = distance.min(axis=1)
     assert np.all(nearest[:2] == 0.0) and np.all(nearest[2:] > 0.0)
-    offsets = s0[2:] - states[np.abs(s0[2:, None, :] - states[None]).max(axis=2).argmin(axis=1)]
+    offsets = s0[2:] - states[distance[2:].argmin(axis=1)]
     assert 3e-3 < offsets.std() < 3e-2  # std 1e-3 x the observation scale 10 (12 draws: 6.4e-3), not 1e-3
 
 

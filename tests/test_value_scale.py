@@ -66,11 +66,11 @@ def test_the_loop_gain_is_the_least_squares_factor_of_the_optimistic_target(seed
     beta) when V(s0) > 0 throughout; beta = 0 leaves discount * scale."""
     rng = np.random.default_rng(seed)
     v0 = rng.uniform(0.5, 3.0, B)
-    signs = np.where(np.arange(M) % 2 == 0, 1.0, -1.0) if M % 2 == 0 else None
-    if signs is None:  # odd M: one particle at the mean, the others +-, scaled so that std_i d = |v0|
-        signs = np.concatenate([[0.0], np.where(np.arange(M - 1) % 2 == 0, 1.0, -1.0)])
-    signs = signs / signs.std() if M > 1 else signs
-    v_T = scale * v0 + signs[:, None] * v0 if M > 1 else np.broadcast_to(scale * v0, (1, B))
+    # +1, -1, ... about the mean (odd M: one particle at it), scaled so that std_i d = |v0|; M = 1: d = 0
+    signs = np.concatenate([np.zeros(M % 2), np.resize([1.0, -1.0], M - M % 2)])
+    if M > 1:
+        signs = signs / signs.std()
+    v_T = scale * v0 + signs[:, None] * v0
     expected = discount * (scale + (beta if M > 1 else 0.0))
     np.testing.assert_allclose(value_loop_gain(v0, v_T, discount, beta), expected, rtol=1e-12, atol=1e-12)
 
