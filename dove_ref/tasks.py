@@ -51,8 +51,11 @@ TASKS: dict[str, Task] = {
     "hopper": Task(
         name="hopper",
         env_id="dove_envs/Hopper-v0",
-        config=Config(K=30, T=15, B=100, batch_size=256, model_hidden=(200, 200), policy_hidden=(200, 200),
-                      value_hidden=(200, 200), model_steps=500),
+        # Ours. beta 1, not the default 2: at beta 2 V's targets feed on V's own spread over the particles
+        # (value.value_loop_gain near 1) and two of five seeds stop on the divergence bound before episode
+        # 30; at beta 1 none does (README, "Hopper").
+        config=Config(K=30, T=15, B=100, batch_size=256, beta=1.0, model_hidden=(200, 200),
+                      policy_hidden=(200, 200), value_hidden=(200, 200), model_steps=500),
         info_keys=("x_velocity", "healthy"),
     ),
     "reacher_mujoco": Task(name="reacher_mujoco", env_id="Reacher-v5", config=Config(K=100, T=10)),
