@@ -43,8 +43,11 @@ TASKS: dict[str, Task] = {
         # initial conditions and a longer horizon, so that optimism reaches past what 10 steps of the car
         # can change; V learning 10x faster, so the first episodes' inflated V(s) fades sooner; and V with
         # one tanh layer of 128, since the second of the pendulum's two layers saturated in the first
-        # episode and left V flat (explained variance 0; README, "A flat value function").
-        config=Config(K=12, T=25, reward_std_floor=10.0, perturb_scale=4.0, value_lr=3e-2, value_hidden=(128,)),
+        # episode and left V flat (explained variance 0; README, "A flat value function"); and half the
+        # policy/value iterations per episode with twice the optimism: at B = 100, beta = 2 four of five
+        # seeds lost the goal after finding it, at B = 50, beta = 4 none did (README, "Fewer iterations").
+        config=Config(K=12, B=50, T=25, beta=4.0, reward_std_floor=10.0, perturb_scale=4.0, value_lr=3e-2,
+                      value_hidden=(128,)),
         plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
         project_states=sparse_mountain_car.project_observation,  # into the Box, never moving left at the left wall
     ),
