@@ -44,8 +44,9 @@ TASKS: dict[str, Task] = {
         # can change; V learning 10x faster, so the first episodes' inflated V(s) fades sooner; and V with
         # one tanh layer of 128, since the second of the pendulum's two layers saturated in the first
         # episode and left V flat (explained variance 0; README, "A flat value function"); and half the
-        # policy/value iterations per episode with twice the optimism: at B = 100, beta = 2 four of five
-        # seeds lost the goal after finding it, at B = 50, beta = 4 none did (README, "Fewer iterations").
+        # policy/value iterations per episode with twice the optimism: at B = 100, beta = 2 four of the five
+        # seeds lost the goal after finding it; at B = 50, beta = 4 four found it and none lost it by episode
+        # 12, and one never found it (README, "Fewer iterations per episode").
         config=Config(K=12, B=50, T=25, beta=4.0, reward_std_floor=10.0, perturb_scale=4.0, value_lr=3e-2,
                       value_hidden=(128,)),
         plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
