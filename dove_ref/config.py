@@ -114,7 +114,8 @@ class Config:
     """Ours: a policy step whose J (eq. 5) exceeds divergence_factor * R / (1 - gamma) in absolute value,
     R = max(largest absolute reward in memory, reward_std_floor), stops the run (DivergenceError): R / (1 -
     gamma) bounds the discounted return that the data and the reward prior allow, and the factor leaves
-    room for the optimism. The task Configs' runs in the README stay below 4e4 (below 1/10 of the bound)."""
+    room for the optimism. The task Configs' runs of K episodes in the README stay below 4e4 (below 1/10
+    of the bound); the car's, continued to 20 episodes, stop on it in 2 of 5 seeds."""
     # --- Adam (all networks) ---------------------------------------------------------------------------
     adam_beta1: float = 0.9
     """Adam's first-moment decay (PyTorch default)."""
