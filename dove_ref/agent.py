@@ -8,6 +8,7 @@
             policy step: ascend J = mean(mu + beta sigma) by BPTT       eqs. (2)-(5)   rollout.py
                          (minus our squash penalty P on the pre-tanh output)           networks.py
             value step: roll out again under the new policy, fit V to ucb   eq. (6)    value.py
+                        (Config.value_steps times, ours; once by default)
 
 The policy is deterministic and never noisy: exploration comes from optimism (beta > 0) alone.
 All randomness comes from streams spawned from np.random.SeedSequence(config.seed).
@@ -50,9 +51,10 @@ def policy_value_step(
 
     Policy step: ascend J = mean(ucb) by BPTT through the ensemble rollout (eqs. 2-5), minus the squash
     penalty P of `networks.squash_penalty` (ours, Config.squash_penalty; skipped when it is 0).
-    Value step: roll out again under the updated policy and descend mean((V(s0) - ucb)^2), ucb fixed.
-    Both rollouts clip their predicted states to `state_box` if given (Config.clip_rollout_states).
-    Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, value loss).
+    Value steps (Config.value_steps of them): roll out again under the updated policy and descend
+    mean((V(s0) - ucb)^2), ucb fixed within a step and recomputed under the updated V for the next.
+    All rollouts clip their predicted states to `state_box` if given (Config.clip_rollout_states).
+    Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, the first value step's loss).
     """
     kw = {**cfg.rollout_kwargs, "state_box": state_box}
     adam = {"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
@@ -65,11 +67,13 @@ def policy_value_step(
         grads = {k: g - penalty_grads[k] for k, g in grads.items()}
     ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J (- the squash penalty)
     policy, policy_opt = adam_step(policy, ascent, policy_opt, lr=cfg.policy_lr, **adam)
-    target = ucb_returns(policy, model, value, s0, **kw).ucb
-    loss, v_grads = value_loss(value, s0, target)
-    check_loss(loss, "value loss (eq. 6)", "in a value step")
-    value, value_opt = adam_step(value, v_grads, value_opt, lr=cfg.value_lr, **adam)
-    return (policy, value, policy_opt, value_opt), (J, float(out.sigma.mean()), loss)
+    losses = []
+    for _ in range(cfg.value_steps):
+        target = ucb_returns(policy, model, value, s0, **kw).ucb
+        loss, v_grads = value_loss(value, s0, target)
+        losses.append(check_loss(loss, "value loss (eq. 6)", "in a value step"))
+        value, value_opt = adam_step(value, v_grads, value_opt, lr=cfg.value_lr, **adam)
+    return (policy, value, policy_opt, value_opt), (J, float(out.sigma.mean()), losses[0])
 
 
 class DOVE:

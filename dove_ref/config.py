@@ -105,6 +105,11 @@ class Config:
     """Hidden activation of the value function."""
     value_lr: float = 3e-3
     """Adam learning rate for min_nu (eta_UCB - V_nu(s0))^2, eq. (6); at 1e-3 V lagged its targets."""
+    value_steps: int = 1
+    """Ours, not the paper's: value steps (eq. 6) per policy step, each against the UCB targets recomputed
+    under the V that the previous one left; 1 (default): one, as Algorithm 1. On the car, with 5, V's
+    explained variance had medians of 0.67-0.75 per seed (with 1: -0.26 to 0.34) and every seed found
+    the goal (README, "More value steps")."""
     value_init_scale: float = 1e-2
     """Scale of the value's last-layer weights at init (V starts near 0)."""
     value_std_floor: float = 1.0
@@ -115,7 +120,7 @@ class Config:
     R = max(largest absolute reward in memory, reward_std_floor), stops the run (DivergenceError): R / (1 -
     gamma) bounds the discounted return that the data and the reward prior allow, and the factor leaves
     room for the optimism. The task Configs' runs of K episodes in the README stay below 4e4 (below 1/10
-    of the bound); the car's, continued to 20 episodes, stop on it in 2 of 5 seeds."""
+    of the bound); the car's, continued to 20 episodes, stop on it in every seed (episodes 14-20)."""
     # --- Adam (all networks) ---------------------------------------------------------------------------
     adam_beta1: float = 0.9
     """Adam's first-moment decay (PyTorch default)."""
@@ -128,7 +133,7 @@ class Config:
     """Root seed: every random stream of a run is spawned from np.random.SeedSequence(seed)."""
 
     def __post_init__(self) -> None:
-        positive_ints = ["K", "B", "M", "T", "batch_size", "model_steps", "model_batch_size"]
+        positive_ints = ["K", "B", "M", "T", "batch_size", "model_steps", "model_batch_size", "value_steps"]
         for name in positive_ints:
             value = getattr(self, name)
             if not _is_int(value) or value < 1:

@@ -43,12 +43,14 @@ TASKS: dict[str, Task] = {
         # initial conditions and a longer horizon, so that optimism reaches past what 10 steps of the car
         # can change; V learning 10x faster, so the first episodes' inflated V(s) fades sooner; and V with
         # one tanh layer of 128, since the second of the pendulum's two layers saturated in the first
-        # episode and left V flat (explained variance 0; README, "A flat value function"); and half the
-        # policy/value iterations per episode with twice the optimism: at B = 100, beta = 2 four of the five
-        # seeds lost the goal after finding it; at B = 50, beta = 4 four found it and none lost it by episode
-        # 12, and one never found it (README, "Fewer iterations per episode").
-        config=Config(K=12, B=50, T=25, beta=4.0, reward_std_floor=10.0, perturb_scale=4.0, value_lr=3e-2,
-                      value_hidden=(128,)),
+        # episode and left V flat (explained variance 0; README, "A flat value function"); a quarter of the
+        # policy iterations per episode with twice the optimism: at B = 100, beta = 2 four of the five seeds
+        # lost the goal after finding it (README, "Fewer iterations per episode"); and five value steps per
+        # policy step: with one, V's explained variance had medians of -0.26 to 0.34 per seed and one seed
+        # never found the goal; with five, 0.67-0.75, and every seed found it by episode 7 and kept it to
+        # episode 12. Continued past K, every seed stops on the divergence check (README, the car's first table).
+        config=Config(K=12, B=25, T=25, beta=4.0, reward_std_floor=10.0, perturb_scale=4.0, value_lr=3e-2,
+                      value_hidden=(128,), value_steps=5),
         plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
         project_states=sparse_mountain_car.project_observation,  # into the Box, never moving left at the left wall
     ),

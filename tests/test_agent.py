@@ -10,9 +10,13 @@ import pytest
 from gymnasium import spaces
 
 from dove_ref import DOVE, Config, DivergenceError
+from dove_ref.adam import adam_step
 from dove_ref.agent import policy_value_step
 from dove_ref.checkpoint import agent_state
 from dove_ref.memory import initial_states
+from dove_ref.mlp import trainable_keys
+from dove_ref.rollout import ucb_returns
+from dove_ref.value import value_loss
 
 TINY = Config(
     K=2, N=25, B=3, M=3, T=3, batch_size=8, model_steps=5, model_batch_size=16,
@@ -326,6 +330,29 @@ def _ready_agent() -> tuple[DOVE, np.ndarray]:
     agent.train_model()
     s0 = initial_states(agent.memory, np.random.default_rng(0), 8, 1.0, agent.start_floor)
     return agent, s0
+
+
+def test_value_steps_repeat_the_value_step_against_targets_under_the_updated_value():
+    """Config.value_steps = 3: the same policy step as with 1, then three value steps, each against the
+    ucb recomputed under the V that the previous one left; the reported loss is the first step's."""
+    agent, s0 = _ready_agent()
+    cfg = dataclasses.replace(agent.config, value_steps=3)
+    args = (agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt, s0)
+    (policy1, value1, _, value_opt1), stats1 = policy_value_step(*args, agent.config)
+    (policy3, value3, _, value_opt3), stats3 = policy_value_step(*args, cfg)
+    for key in policy1:
+        np.testing.assert_array_equal(policy3[key], policy1[key])
+    assert stats3 == stats1  # J, sigma, and the loss of the first value step: the same step
+    value, opt = value1, value_opt1
+    adam = {"lr": cfg.value_lr, "beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
+    for _ in range(2):
+        target = ucb_returns(policy1, agent.model, value, s0, **cfg.rollout_kwargs).ucb
+        _, grads = value_loss(value, s0, target)
+        value, opt = adam_step(value, grads, opt, **adam)
+    assert value_opt3.step == opt.step == 3
+    for key in value:
+        np.testing.assert_array_equal(value3[key], value[key])
+    assert any(not np.array_equal(value3[k], value1[k]) for k in trainable_keys(value1))
 
 
 def test_an_overflowing_ucb_stops_the_run_naming_the_policy_objective():

@@ -79,6 +79,7 @@ def test_every_field_has_a_docstring_in_the_source():
         ({"T": 0}, r"Config.T: expected an integer >= 1, got 0"),
         ({"K": -1}, r"Config.K"),
         ({"B": 0}, r"Config.B"),
+        ({"value_steps": 0}, r"Config.value_steps: expected an integer >= 1, got 0"),
         ({"batch_size": 0}, r"Config.batch_size"),
         ({"N": 0}, r"Config.N: expected None or an integer >= 1"),
         ({"gamma": 1.0}, r"Config.gamma: expected a value in \[0, 1\), got 1.0"),
