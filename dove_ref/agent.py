@@ -57,7 +57,7 @@ def policy_value_step(
     Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, the first value step's loss).
     """
     kw = {**cfg.rollout_kwargs, "state_box": state_box}
-    adam = {"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
+    adam = cfg.adam_kwargs
     out, cache = ucb_rollout(policy, model, value, s0, **kw)
     J = check_loss(out.J, "policy objective J (eq. 5)", "in a policy step")
     grads, _ = ucb_rollout_backward(policy, model, value, out, cache)
@@ -163,7 +163,7 @@ class DOVE:
             self.model, self.model_opt, self.memory, self.member_rngs,
             steps=cfg.model_steps, batch_size=cfg.model_batch_size, lr=cfg.model_lr,
             input_floor=self.input_floor, target_floor=self.target_floor,
-            adam={"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps},
+            adam=cfg.adam_kwargs,
         )
         return float(losses[-max(1, len(losses) // 10):].mean())
 

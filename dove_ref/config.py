@@ -184,6 +184,11 @@ class Config:
         """T, gamma, beta, eps_sigma: the constants of eqs. (2)-(5), as keyword arguments of the rollout."""
         return {"T": self.T, "gamma": self.gamma, "beta": self.beta, "eps_sigma": self.eps_sigma}
 
+    @property
+    def adam_kwargs(self) -> dict[str, float]:
+        """beta1, beta2, eps: the keyword arguments of `adam.adam_step` for every network."""
+        return {"beta1": self.adam_beta1, "beta2": self.adam_beta2, "eps": self.adam_eps}
+
     def to_dict(self) -> dict:
         """Plain JSON-ready dict of every field."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}

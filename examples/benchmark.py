@@ -385,7 +385,7 @@ def run_model(D: int, args, peak: float | None) -> dict:
     s, a = rng.standard_normal((D, n)), rng.uniform(-2, 2, (D, m))
     memory = Memory.empty(n, m).add(s, a, s + 0.05 * rng.standard_normal((D, n)), rng.standard_normal(D))
     steps = max(1, D // MODEL_BATCH)
-    adam = {"beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
+    adam = cfg.adam_kwargs
 
     def run() -> None:
         member_rngs = [np.random.default_rng(i) for i in range(cfg.M)]

@@ -344,11 +344,10 @@ def test_value_steps_repeat_the_value_step_against_targets_under_the_updated_val
         np.testing.assert_array_equal(policy3[key], policy1[key])
     assert stats3 == stats1  # J, sigma, and the loss of the first value step: the same step
     value, opt = value1, value_opt1
-    adam = {"lr": cfg.value_lr, "beta1": cfg.adam_beta1, "beta2": cfg.adam_beta2, "eps": cfg.adam_eps}
     for _ in range(2):
         target = ucb_returns(policy1, agent.model, value, s0, **cfg.rollout_kwargs).ucb
         _, grads = value_loss(value, s0, target)
-        value, opt = adam_step(value, grads, opt, **adam)
+        value, opt = adam_step(value, grads, opt, lr=cfg.value_lr, **cfg.adam_kwargs)
     assert value_opt3.step == opt.step == 3
     for key in value:
         np.testing.assert_array_equal(value3[key], value[key])
