@@ -1,0 +1,48 @@
+"""examples/car_schedules.py: bang-bang schedules of the sparse mountain car, and a run's first push."""
+
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
+import dove_envs  # noqa: F401  (registers the envs)
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from dove_ref.runs import run
+from tests.test_runs import records, tiny_task
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_schedules():
+    if str(ROOT / "examples") not in sys.path:
+        sys.path.insert(0, str(ROOT / "examples"))
+    return importlib.import_module("car_schedules")
+
+
+@pytest.mark.parametrize("sign,k,j", [(-1.0, 19, 90), (1.0, 4, 24), (1.0, 57, 22), (-1.0, 0, 0), (1.0, 200, 0)])
+def test_schedule_goal_steps_equal_the_env_stepped_with_the_schedule(sign, k, j):
+    env = gym.make("dove_envs/SparseMountainCar-v0")
+    env.reset(seed=0)
+    in_goal = 0
+    for t in range(200):
+        action = -sign if k <= t < k + j else sign
+        in_goal += env.step(np.array([action], dtype=np.float32))[4]["in_goal"]
+    assert load_schedules().schedule_goal_steps(sign, np.array([k]), np.array([j]))[0] == in_goal
+
+
+def test_first_push_counts_the_steps_before_the_action_leaves_its_first_sign():
+    first_push = load_schedules().first_push
+    assert first_push(np.array([0.98, 0.7, 0.2, -1.0])) == (1.0, 2)
+    assert first_push(np.array([-1.0, -0.6, -0.55])) == (-1.0, 3)
+
+
+def test_the_script_prints_the_best_schedules_and_each_runs_last_episode(tmp_path):
+    run(tiny_task("sparse_mountain_car"), tiny_task("sparse_mountain_car").config, tmp_path / "run")
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "car_schedules.py"), str(tmp_path / "run")],
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    assert out[:2] == ["best first_push=-1 k=19 j=90 goal_steps=135", "best first_push=+1 k=1 j=20 goal_steps=133"]
+    assert out[2].startswith(f"run={tmp_path / 'run'} first_push=")
+    assert f" goal_steps={records(tmp_path / 'run')[-1]['goal_steps']} " in out[2]
