@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
         sign, k = first_push(actions)
         best, _, j = best_schedule(sign, k)
         print(f"run={run_dir} first_push={sign:+.0f} k={k} goal_steps={goal_steps} "
-              f"best_with_that_push={best} (j={j})", flush=True)
+              f"best_with_that_push={best} best_j={j}", flush=True)
 
 
 if __name__ == "__main__":
