@@ -3,7 +3,7 @@
 A schedule pushes with one sign for k steps, with the other for j steps, then with the first again to the
 end of the 200-step episode. Its goal steps (steps ending at x >= 0.45) are counted with the env's own
 `dynamics`, from its start at rest. For a run, the first push of its last episode is the k steps before
-its action first differs from the first action's sign by more than 0.5; the run is then compared with the
+its action first has the other sign than its first action (or is 0); the run is then compared with the
 best schedule that begins with that push (README, "Why the hold is short").
 
     python examples/car_schedules.py                                            # the best schedules
@@ -45,10 +45,10 @@ def best_schedule(sign: float, k: np.ndarray | int, max_j: int = 150) -> tuple[i
 
 
 def first_push(actions: np.ndarray) -> tuple[float, int]:
-    """(sign, k) of an episode's actions (steps,): the sign of the first action and the steps before an
-    action differs from it by more than 0.5."""
+    """(sign, k) of an episode's actions (steps,): the sign of the first action (+1 for 0) and the steps
+    before an action has the other sign or is 0."""
     sign = 1.0 if actions[0] >= 0 else -1.0
-    off = np.flatnonzero(np.abs(actions - sign) > 0.5)
+    off = np.flatnonzero(actions * sign <= 0)
     return sign, int(off[0]) if off.size else len(actions)
 
 

@@ -33,9 +33,10 @@ def test_schedule_goal_steps_equal_the_env_stepped_with_the_schedule(sign, k, j)
     assert load_schedules().schedule_goal_steps(sign, np.array([k]), np.array([j]))[0] == in_goal
 
 
-def test_first_push_counts_the_steps_before_the_action_leaves_its_first_sign():
+def test_first_push_counts_the_steps_before_the_action_changes_sign():
     first_push = load_schedules().first_push
-    assert first_push(np.array([0.98, 0.7, 0.2, -1.0])) == (1.0, 2)
+    assert first_push(np.array([0.98, 0.7, 0.2, -1.0])) == (1.0, 3)
+    assert first_push(np.array([-0.4, -1.0, 0.0, -1.0])) == (-1.0, 2)
     assert first_push(np.array([-1.0, -0.6, -0.55])) == (-1.0, 3)
 
 
