@@ -1,10 +1,16 @@
-"""Random networks and hypothesis strategies shared by the gradient and rollout tests.
+"""Random networks and hypothesis strategies shared by the gradient and rollout tests, and the example
+scripts as importable modules.
 
 Every network gets random, non-trivial normalisers (in_mean, in_std, out_mean, out_std) and random
 biases, so that a forgotten normalisation or bias term in forward or backward changes the numbers.
 """
 
 from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 from hypothesis import strategies as st
@@ -93,3 +99,13 @@ class KinkWatch:
     def see(self, pairs: list[tuple[MLPCache, str]]) -> None:
         if not np.array_equal(relu_signs(pairs), self.base):
             self.crossed = True
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def load_example(name: str) -> ModuleType:
+    """examples/<name>.py as the module `name` (importable by name, as the benchmark's torch child needs)."""
+    if str(EXAMPLES) not in sys.path:
+        sys.path.insert(0, str(EXAMPLES))
+    return importlib.import_module(name)

@@ -7,9 +7,7 @@ they are not needed) gives bit-for-bit the whole-array expressions that define i
 
 from __future__ import annotations
 
-import importlib
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,16 +15,13 @@ import pytest
 
 from dove_ref import mlp
 from dove_ref.normalizer import normalize_backward, normalize_forward
+from tests.builders import load_example
 
-ROOT = Path(__file__).resolve().parents[1]
 TIMING_KEYS = {"size", "median_s", "min_s", "max_s", "spread", "times_s"}
 
 
 def load_benchmark():
-    """examples/benchmark.py as the module `benchmark` (importable by name, as its torch child needs)."""
-    if str(ROOT / "examples") not in sys.path:
-        sys.path.insert(0, str(ROOT / "examples"))
-    return importlib.import_module("benchmark")
+    return load_example("benchmark")
 
 
 def check_timing(obj: dict, named: bool = True) -> None:

@@ -1,6 +1,5 @@
 """examples/car_schedules.py: bang-bang schedules of the sparse mountain car, and a run's first push."""
 
-import importlib
 import subprocess
 import sys
 from pathlib import Path
@@ -11,15 +10,14 @@ import numpy as np
 import pytest
 
 from dove_ref.runs import run
+from tests.builders import load_example
 from tests.test_runs import records, tiny_task
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_schedules():
-    if str(ROOT / "examples") not in sys.path:
-        sys.path.insert(0, str(ROOT / "examples"))
-    return importlib.import_module("car_schedules")
+    return load_example("car_schedules")
 
 
 @pytest.mark.parametrize("sign,k,j", [(-1.0, 19, 90), (1.0, 4, 24), (1.0, 57, 22), (-1.0, 0, 0), (1.0, 200, 0)])
