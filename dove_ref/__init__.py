@@ -3,6 +3,7 @@
 Module map (paper equation in brackets):
     config     Config, every hyperparameter                         [Algorithm 1]
     mlp        the one network definition, forward/backward         [-]
+    blocks     mlp's elementwise work in blocks, optional threads   [-]
     normalizer mean/std with a floor                                [-]
     adam       Adam as a pure function                              [Kingma & Ba]
     memory     memory D and perturbed initial conditions            [Algorithm 1]

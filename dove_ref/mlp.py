@@ -14,9 +14,9 @@ The policy uses g_out = tanh with out_mean, out_std = centre and half-range of t
 actions lie in the box by construction; the models and the value function use the identity.
 A single network accepts x of shape (..., d_in); an ensemble takes x of shape (M, B, d_in).
 
-Speed (see "elementwise work" at the end): the matrix products are stacked `np.matmul` calls (BLAS);
-the bias, the activation and its derivative are applied in place, on cache-sized blocks, each
-activation written over its pre-activation; the cache keeps only what the derivative needs
+Speed: the matrix products are stacked `np.matmul` calls (BLAS); the bias, the activation and its
+derivative are applied in place, on cache-sized blocks (`blocks`, optionally on several threads),
+each activation written over its pre-activation; the cache keeps only what the derivative needs
 (`activations.Activation.keep`: nothing for tanh, s(z) for swish). This gives the same bits as the
 whole-array expressions, which remain the definitions.
 """
@@ -24,12 +24,12 @@ whole-array expressions, which remain the definitions.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 
 from dove_ref.activations import ACTIVATIONS, Activation, Scratch
+from dove_ref.blocks import as_lrd, for_blocks
 from dove_ref.normalizer import normalize_backward, normalize_forward
 
 Params = dict[str, np.ndarray]
@@ -186,34 +186,15 @@ def _backward(
     return {key: grads[key] for key in trainable_keys(params)} if param_grads else {}, dx
 
 
-# --- elementwise work: in place, block by block ---------------------------------------------------------
-#
-# An activation and its derivative are chains of 1-7 ufuncs. On a whole (M, B, H) array, each ufunc
-# streams the array through memory and allocates a temporary as large (and fresh memory is slow to
-# fault in). On row blocks of at most BLOCK_ELEMENTS numbers, in place with one scratch buffer per
-# call, the chain runs in the L2 cache. Every element goes through the same operations whatever the
-# blocking, so the results are bit-for-bit those of the whole-array expressions f(z) and dh * df(z, y).
-# (Sharing the blocks among Python threads was measured and gave nothing on 2 cores: BLAS's own idle
-# threads spin on the second core between matrix products.)
-
-BLOCK_ELEMENTS = 2**15
-"""Elements per block (256 KiB of float64): a block and its scratch fit in L2."""
-
-BlockFn = Callable[[int, slice, Scratch], None]
-"""block(l, rows, tmp): the work on rows `rows` of slice l of an (L, R, d) view, tmp being scratch."""
-
-
-def _as_lrd(a: np.ndarray, L: int) -> np.ndarray:
-    """A C-contiguous (..., d) array viewed as (L, R, d)."""
-    return a.reshape(L, -1, a.shape[-1])
+# --- elementwise work: in place, block by block (see `blocks`) ----------------------------------------
 
 
 def _bias_activation(z: np.ndarray, b: np.ndarray, act: Activation, kept: np.ndarray | None) -> np.ndarray:
     """z += b in place (so that z = x @ W + b), then y = g(z) written over z, and `kept` (z's shape, or
     None) filled with act.keep(z). Returns y (z's array). z is C-contiguous."""
     L = b.shape[0] if b.ndim == 3 else 1  # ensemble: one bias (1, d) per member
-    z3, b3 = _as_lrd(z, L), b.reshape(L, 1, -1)
-    k3 = None if kept is None else _as_lrd(kept, L)
+    z3, b3 = as_lrd(z, L), b.reshape(L, 1, -1)
+    k3 = None if kept is None else as_lrd(kept, L)
 
     def block(l: int, rows: slice, tmp: Scratch) -> None:
         zb, kb = z3[l, rows], None if k3 is None else k3[l, rows]
@@ -225,15 +206,15 @@ def _bias_activation(z: np.ndarray, b: np.ndarray, act: Activation, kept: np.nda
                 kb[...] = act.keep(zb)
             zb[...] = act.f(zb)
 
-    _for_blocks(block, z3.shape)
+    for_blocks(block, z3.shape)
     return z
 
 
 def _activation_vjp(kept: np.ndarray | None, y: np.ndarray, dh: np.ndarray, act: Activation) -> np.ndarray:
     """dh *= g'(z) in place, from what the cache kept (so that dh = dz = dh * df(z, y)), and return it.
     dh is C-contiguous."""
-    y3, dh3 = _as_lrd(y, 1), _as_lrd(dh, 1)
-    k3 = None if kept is None else _as_lrd(kept, 1)
+    y3, dh3 = as_lrd(y, 1), as_lrd(dh, 1)
+    k3 = None if kept is None else as_lrd(kept, 1)
 
     def block(l: int, rows: slice, tmp: Scratch) -> None:
         yb, db, kb = y3[l, rows], dh3[l, rows], None if k3 is None else k3[l, rows]
@@ -242,16 +223,5 @@ def _activation_vjp(kept: np.ndarray | None, y: np.ndarray, dh: np.ndarray, act:
         else:
             db *= act.df(kb, yb)  # kb is z (Activation: keep is z itself without vjp_into)
 
-    _for_blocks(block, dh3.shape)
+    for_blocks(block, dh3.shape)
     return dh
-
-
-def _for_blocks(block: BlockFn, shape: tuple[int, int, int]) -> None:
-    """block(l, rows, tmp) on row blocks covering an (L, R, d) array, each of at most BLOCK_ELEMENTS."""
-    L, R, d = shape
-    rows = max(1, min(R, BLOCK_ELEMENTS // d))
-    scratch = np.empty((2, rows, d))  # this call's own: nothing is shared between calls
-    for l in range(L):
-        for r in range(0, R, rows):
-            n = min(rows, R - r)
-            block(l, slice(r, r + n), (scratch[0, :n], scratch[1, :n]))

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from dove_ref.agent import DOVE
+from dove_ref.blocks import set_threads
 from dove_ref.checkpoint import load_checkpoint, save_checkpoint
 from dove_ref.checks import DivergenceError
 from dove_ref.config import Config, field_docs
@@ -73,6 +74,12 @@ def _parse_bool(text: str) -> bool:
     return text.lower() == "true"
 
 
+def _positive_int(text: str) -> int:
+    if not (text.isdigit() and int(text) >= 1):
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return int(text)
+
+
 def flag_type(default: object) -> Callable[[str], object]:
     """How a Config field's command-line value is read (`--FIELD` here, `--set FIELD=` in a sweep),
     from the field's default: widths as 200,200, booleans as true/false, numbers by their type."""
@@ -84,7 +91,8 @@ def flag_type(default: object) -> Callable[[str], object]:
 
 
 def build_parser(task: Task) -> argparse.ArgumentParser:
-    """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, and every Config field."""
+    """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, --quiet,
+    --elementwise-threads, and every Config field."""
     parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove",
                         help="dove (M particles, beta > 0), dve (beta = 0) or single (M = 1, beta = 0)")
@@ -93,6 +101,9 @@ def build_parser(task: Task) -> argparse.ArgumentParser:
     parser.add_argument("--plot", action="store_true", help="write PNG figures (needs the 'plot' extra)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--quiet", action="store_true", help="no per-episode lines")
+    parser.add_argument("--elementwise-threads", type=_positive_int, default=1, metavar="N",
+                        help="share the networks' elementwise work among N threads (same numbers; see "
+                             "dove_ref.blocks: faster only with OPENBLAS_THREAD_TIMEOUT=14 in the environment)")
     docs = field_docs()
     for field in dataclasses.fields(Config):
         if field.name == "K":
@@ -232,9 +243,10 @@ def keep_freed_memory() -> bool:
 
 def main(task: Task, argv: list[str] | None = None) -> dict:
     """Parse the command line and run; the body of every example script (it keeps freed memory in the
-    process, see `keep_freed_memory`)."""
+    process, see `keep_freed_memory`, and sets `blocks.set_threads` from --elementwise-threads)."""
     args = build_parser(task).parse_args(argv)
     keep_freed_memory()
+    set_threads(args.elementwise_threads)
     cfg = config_from_args(task, args)
     out = args.out or default_run_dir(task, args.variant, cfg)
     summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume, quiet=args.quiet)

@@ -45,6 +45,11 @@ Flags:
   --no-torch          skip the PyTorch comparison even if torch is importable
   --threads N         BLAS threads for NumPy (OPENBLAS/OMP/MKL_NUM_THREADS, set before NumPy is
                       imported) and torch.set_num_threads(N); default: the BLAS default (all cores)
+  --elementwise-threads N
+                      share mlp's elementwise blocks among N threads (`dove_ref.blocks.set_threads`;
+                      default 1). With N > 1 it also sets OPENBLAS_THREAD_TIMEOUT=14 before NumPy is
+                      imported (unless it is set already), so that OpenBLAS's idle threads sleep
+                      instead of spinning on the cores these threads need
   --parts P [P ...]   what to run (peak step model env concurrent; default peak step model env)
   --no-keep-memory    leave glibc's defaults alone. By default both processes (NumPy's and torch's)
                       keep freed memory, as every example does (`dove_ref.runs.keep_freed_memory`,
@@ -74,13 +79,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--json", metavar="FILE", default=None)
     p.add_argument("--no-torch", action="store_true")
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--elementwise-threads", type=int, default=1)
     p.add_argument("--parts", nargs="+", default=["peak", "step", "model", "env"],
                    choices=["peak", "step", "model", "env", "concurrent"])
     p.add_argument("--keep-memory", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--smoke", action="store_true")
     args = p.parse_args(argv)
-    if args.repeats < 1 or args.warmup < 0:
-        p.error("--repeats must be >= 1 and --warmup >= 0")
+    if args.repeats < 1 or args.warmup < 0 or args.elementwise_threads < 1:
+        p.error("--repeats and --elementwise-threads must be >= 1, and --warmup >= 0")
     return args
 
 
@@ -88,6 +94,11 @@ ARGS = parse_args() if __name__ == "__main__" else None
 if ARGS is not None and ARGS.threads is not None:  # before NumPy is imported, or BLAS ignores it
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(ARGS.threads)
+THREAD_TIMEOUT = "14"
+"""OPENBLAS_THREAD_TIMEOUT with --elementwise-threads > 1: 2^14 cycles (a few microseconds) of spinning
+after a product, against OpenBLAS's default of 2^28; 12 and 16 measured as well (README, Benchmark)."""
+if ARGS is not None and ARGS.elementwise_threads > 1:
+    os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", THREAD_TIMEOUT)
 
 import gc  # noqa: E402
 import itertools  # noqa: E402
@@ -101,6 +112,7 @@ import numpy as np  # noqa: E402
 
 from dove_ref.adam import adam_init  # noqa: E402
 from dove_ref.agent import policy_value_step  # noqa: E402
+from dove_ref.blocks import set_threads  # noqa: E402
 from dove_ref.config import Config  # noqa: E402
 from dove_ref.ensemble import fit_model  # noqa: E402
 from dove_ref.memory import Memory  # noqa: E402
@@ -425,7 +437,8 @@ def run_env(env_id: str, args) -> dict:
 def machine_info() -> dict:
     info = {"python": platform.python_version(), "numpy": np.__version__, "cores": os.cpu_count(),
             "cpu": platform.processor() or platform.machine(),
-            "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE")}
+            "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
+            "OPENBLAS_THREAD_TIMEOUT": os.environ.get("OPENBLAS_THREAD_TIMEOUT")}
     try:
         with open("/proc/cpuinfo") as f:
             info["cpu"] = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
@@ -456,7 +469,8 @@ def print_table(results: dict) -> None:
     mach = results["machine"]
     print(f"\nmachine: {mach['cpu']}, {mach['cores']} cores; numpy {mach['numpy']}, blas {mach.get('blas')}, "
           f"torch {mach.get('torch')} "
-          f"({mach.get('torch_threads')} threads)")
+          f"({mach.get('torch_threads')} threads); elementwise threads {mach['elementwise_threads']}, "
+          f"OPENBLAS_THREAD_TIMEOUT={mach['OPENBLAS_THREAD_TIMEOUT']}")
     peak = results.get("peak")
     if peak:
         t = f", torch {peak['torch_gflops']:.1f}" if "torch_gflops" in peak else ""
@@ -500,6 +514,8 @@ def main(args: argparse.Namespace) -> dict:
 
     results: dict = {"machine": machine_info(), "peak": None, "step": [], "model": [], "env": [], "concurrent": []}
     results["machine"]["keep_memory"] = keep_freed_memory() if args.keep_memory else False
+    results["machine"]["elementwise_threads"] = args.elementwise_threads
+    previous_threads = set_threads(args.elementwise_threads)
     torch_proc = None
     if not args.no_torch and ("step" in args.parts or "peak" in args.parts):
         if importlib.util.find_spec("torch") is None:
@@ -509,6 +525,7 @@ def main(args: argparse.Namespace) -> dict:
     try:
         run_parts(args, results, torch_proc)
     finally:
+        set_threads(previous_threads)
         if torch_proc is not None:
             torch_proc.close()
     print_table(results)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dove_ref import mlp
+from dove_ref import blocks, mlp
 from dove_ref.normalizer import normalize_backward, normalize_forward
 from tests.builders import load_example
 
@@ -73,6 +73,14 @@ def test_concurrent_part_times_one_copy_of_the_step_per_core(tmp_path, capsys):
     assert obj["size"] == data["step"][0]["size"] and obj["copies"] >= 1
     assert obj["per_step_s"] == pytest.approx(obj["median_s"] / obj["copies"])
     assert "ms per step" in capsys.readouterr().out
+
+
+def test_elementwise_threads_give_the_same_step_and_are_reset_afterwards(tmp_path):
+    one = run_smoke(tmp_path, "--no-torch", "--parts", "step")
+    three = run_smoke(tmp_path, "--no-torch", "--parts", "step", "--elementwise-threads", "3")
+    assert (one["machine"]["elementwise_threads"], three["machine"]["elementwise_threads"]) == (1, 3)
+    assert three["step"][0]["check"] == one["step"][0]["check"]  # J and the value loss, bit for bit
+    assert blocks.threads() == 1
 
 
 def test_smoke_run_with_torch_agrees_and_gives_the_ratio(tmp_path):
@@ -139,8 +147,18 @@ def test_an_activation_without_an_in_place_derivative_keeps_z(name):
     ("members", "shape", "width"),
     [(None, (5,), 13), (None, (37, 5), 13), (None, (3, 200, 5), 200), (4, (4, 37, 5), 13), (2, (2, 700, 5), 64)],
 )
-def test_fast_forward_and_backward_are_bit_identical_to_the_definitions(hidden, members, shape, width):
-    """Includes arrays of several blocks, the last one partial (700 x 64 per member, 600 x 200)."""
+@pytest.mark.parametrize("threads", [1, 3])
+def test_fast_forward_and_backward_are_bit_identical_to_the_definitions(hidden, members, shape, width, threads):
+    """Includes arrays of several blocks, the last one partial (700 x 64 per member, 600 x 200), done by
+    one thread or shared among three (`blocks.set_threads`)."""
+    previous = blocks.set_threads(threads)
+    try:
+        check_bit_identical(hidden, members, shape, width)
+    finally:
+        blocks.set_threads(previous)
+
+
+def check_bit_identical(hidden, members, shape, width):
     rng = np.random.default_rng(7)
     params = mlp.init_mlp(rng, (5, width, width, 3), hidden_activation=hidden, output_activation="tanh",
                           members=members, in_mean=rng.normal(size=5), in_std=rng.uniform(0.5, 2, 5),

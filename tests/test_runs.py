@@ -254,3 +254,23 @@ def test_a_diverging_run_stops_with_its_message_and_a_sweep_goes_on(tmp_path):
                       overrides={"K": 2, **TINY, "divergence_factor": 1e-12})
     assert summaries[0]["finished"] and summaries[0]["stopped"].startswith("policy objective J (eq. 5) = ")
     assert "| dve | 0 | - |  (stopped: diverged) |" in table(tmp_path / "sweep", summaries, "return")
+
+
+def test_elementwise_threads_give_the_same_run_bit_for_bit(tmp_path, capsys):
+    """--elementwise-threads shares the blocks of mlp's elementwise work (dove_ref.blocks): here the
+    model's hidden layer (M, 64, 256) is several blocks, so the threads take part."""
+    from dove_ref import blocks
+    from dove_ref.runs import main
+
+    task = tiny_task()
+    argv = ["--episodes", "2", "--model_hidden", "256", "--batch_size", "64", "--quiet"]
+    try:
+        for n in (1, 2):
+            main(task, [*argv, "--elementwise-threads", str(n), "--out", str(tmp_path / f"threads{n}")])
+            assert blocks.threads() == n
+        with pytest.raises(SystemExit):
+            main(task, [*argv, "--elementwise-threads", "0"])
+        assert "expected an integer >= 1, got '0'" in capsys.readouterr().err
+    finally:
+        blocks.set_threads(1)
+    assert without_time(records(tmp_path / "threads1")) == without_time(records(tmp_path / "threads2"))
