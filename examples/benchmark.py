@@ -449,14 +449,16 @@ def machine_info() -> dict:
 
         info["blas"] = [{k: d.get(k) for k in ("internal_api", "num_threads", "architecture", "version")}
                         for d in threadpool_info()]
-    except ImportError:
-        info["blas"] = None
+    except ImportError:  # without threadpoolctl: NumPy's build information (no thread count)
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        info["blas"] = [{"internal_api": blas.get("name"), "num_threads": None, "architecture": None,
+                         "version": blas.get("version")}]
     return info
 
 
 def blas_threads(info: dict) -> int:
     for lib in info.get("blas") or []:
-        if lib["internal_api"] in ("openblas", "mkl", "blis"):
+        if lib["internal_api"] in ("openblas", "mkl", "blis") and lib["num_threads"] is not None:
             return int(lib["num_threads"])
     return os.cpu_count() or 1
 
