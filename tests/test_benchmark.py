@@ -75,11 +75,10 @@ def test_concurrent_part_times_one_copy_of_the_step_per_core(tmp_path, capsys):
     assert "ms per step" in capsys.readouterr().out
 
 
-def test_elementwise_threads_give_the_same_step_and_are_reset_afterwards(tmp_path):
-    one = run_smoke(tmp_path, "--no-torch", "--parts", "step")
-    three = run_smoke(tmp_path, "--no-torch", "--parts", "step", "--elementwise-threads", "3")
-    assert (one["machine"]["elementwise_threads"], three["machine"]["elementwise_threads"]) == (1, 3)
-    assert three["step"][0]["check"] == one["step"][0]["check"]  # J and the value loss, bit for bit
+def test_elementwise_threads_are_recorded_and_reset_afterwards(tmp_path):
+    """(The smoke sizes fit in one block per array; that threads keep the bits is tested below.)"""
+    data = run_smoke(tmp_path, "--no-torch", "--parts", "step", "--elementwise-threads", "3")
+    assert data["machine"]["elementwise_threads"] == 3
     assert blocks.threads() == 1
 
 
