@@ -1,5 +1,5 @@
-"""Random networks and hypothesis strategies shared by the gradient and rollout tests, and the example
-scripts as importable modules.
+"""Random networks and hypothesis strategies shared by the gradient and rollout tests, the example
+scripts as importable modules, and a temporary `blocks.set_threads`.
 
 Every network gets random, non-trivial normalisers (in_mean, in_std, out_mean, out_std) and random
 biases, so that a forgotten normalisation or bias term in forward or backward changes the numbers.
@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import importlib
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 from hypothesis import strategies as st
 
+from dove_ref import blocks
 from dove_ref.mlp import ACTIVATIONS, MLPCache, Params, init_mlp
 
 HIDDEN_ACTIVATIONS = sorted(ACTIVATIONS)
@@ -109,3 +112,13 @@ def load_example(name: str) -> ModuleType:
     if str(EXAMPLES) not in sys.path:
         sys.path.insert(0, str(EXAMPLES))
     return importlib.import_module(name)
+
+
+@contextmanager
+def elementwise_threads(n: int) -> Iterator[None]:
+    """`blocks.set_threads(n)` inside the block; the previous count again after it, whatever happens."""
+    previous = blocks.set_threads(n)
+    try:
+        yield
+    finally:
+        blocks.set_threads(previous)

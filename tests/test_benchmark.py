@@ -15,7 +15,7 @@ import pytest
 
 from dove_ref import blocks, mlp
 from dove_ref.normalizer import normalize_backward, normalize_forward
-from tests.builders import load_example
+from tests.builders import elementwise_threads, load_example
 
 TIMING_KEYS = {"size", "median_s", "min_s", "max_s", "spread", "times_s"}
 
@@ -150,11 +150,8 @@ def test_an_activation_without_an_in_place_derivative_keeps_z(name):
 def test_fast_forward_and_backward_are_bit_identical_to_the_definitions(hidden, members, shape, width, threads):
     """Includes arrays of several blocks, the last one partial (700 x 64 per member, 600 x 200), done by
     one thread or shared among three (`blocks.set_threads`)."""
-    previous = blocks.set_threads(threads)
-    try:
+    with elementwise_threads(threads):
         check_bit_identical(hidden, members, shape, width)
-    finally:
-        blocks.set_threads(previous)
 
 
 def check_bit_identical(hidden, members, shape, width):

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from dove_ref import blocks
+from tests.builders import elementwise_threads
 
 
 @pytest.fixture(params=[1, 2, 3])
 def n_threads(request):
-    previous = blocks.set_threads(request.param)
-    yield request.param
-    blocks.set_threads(previous)
+    with elementwise_threads(request.param):
+        yield request.param
 
 
 @pytest.mark.parametrize("shape", [(1, 1, 1), (1, 700, 64), (5, 256, 64), (3, 9, 2**15 + 1), (2, 3, 5), (1, 5, 2**14)])
@@ -50,7 +50,6 @@ def test_blocks_are_as_large_as_fit(shape, count):
 
 
 def test_a_workers_exception_reaches_the_caller_once_every_thread_stopped():
-    previous = blocks.set_threads(2)
     done = []
 
     def block(l, rows, tmp):
@@ -58,25 +57,17 @@ def test_a_workers_exception_reaches_the_caller_once_every_thread_stopped():
         if l == 1:
             raise FloatingPointError(f"block {l}")
 
-    try:
-        with pytest.raises(FloatingPointError, match="block 1"):
-            blocks.for_blocks(block, (4, 1, 3))  # blocks 1 and 3 go to the worker, which stops at 1
-        assert sorted(done) == [0, 1, 2]
-    finally:
-        blocks.set_threads(previous)
+    with elementwise_threads(2), pytest.raises(FloatingPointError, match="block 1"):
+        blocks.for_blocks(block, (4, 1, 3))  # blocks 1 and 3 go to the worker, which stops at 1
+    assert sorted(done) == [0, 1, 2]
 
 
 def test_workers_use_the_callers_floating_point_error_handling():
-    previous = blocks.set_threads(2)
-
     def block(l, rows, tmp):
         np.exp(np.full(1, 1000.0 * l))  # overflows in block 1 only, the worker's
 
-    try:
-        with np.errstate(over="raise"), pytest.raises(FloatingPointError):
-            blocks.for_blocks(block, (2, 1, 1))
-    finally:
-        blocks.set_threads(previous)
+    with elementwise_threads(2), np.errstate(over="raise"), pytest.raises(FloatingPointError):
+        blocks.for_blocks(block, (2, 1, 1))
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])

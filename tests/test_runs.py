@@ -261,16 +261,15 @@ def test_elementwise_threads_give_the_same_run_bit_for_bit(tmp_path, capsys):
     model's hidden layer (M, 64, 256) is several blocks, so the threads take part."""
     from dove_ref import blocks
     from dove_ref.runs import main
+    from tests.builders import elementwise_threads
 
     task = tiny_task()
     argv = ["--episodes", "2", "--model_hidden", "256", "--batch_size", "64", "--quiet"]
-    try:
+    with elementwise_threads(1):  # main sets the count for the process; this puts it back
         for n in (1, 2):
             main(task, [*argv, "--elementwise-threads", str(n), "--out", str(tmp_path / f"threads{n}")])
             assert blocks.threads() == n
         with pytest.raises(SystemExit):
             main(task, [*argv, "--elementwise-threads", "0"])
         assert "expected an integer >= 1, got '0'" in capsys.readouterr().err
-    finally:
-        blocks.set_threads(1)
     assert without_time(records(tmp_path / "threads1")) == without_time(records(tmp_path / "threads2"))
