@@ -8,12 +8,13 @@ blocking and whichever thread runs it, so the results are bit-for-bit those of t
 expressions (tests/test_benchmark.py checks this with one thread and with several).
 
 Threads (`set_threads`, 1 by default): the blocks are independent, and NumPy's ufuncs release the GIL,
-so n threads share them. It pays where transcendental ufuncs are slow: on a CPU without AVX-512,
-NumPy's float64 tanh and exp are scalar (20 and 10 ns an element on the README's AVX2 machine). It
-needs OpenBLAS's idle threads to sleep soon after a matrix product instead of spinning on the cores
-these threads need: OPENBLAS_THREAD_TIMEOUT=N (2^N cycles of spinning; OpenBLAS's default is N = 28)
-in the environment before NumPy is imported, N = 14 in `examples/benchmark.py`. Without it, 2 threads
-made the hopper-size step slower, not faster (README, Benchmark).
+so n threads share them. It pays where transcendental ufuncs are slow against the matrix products:
+on the README's AMD EPYC, NumPy's float64 tanh and exp (its AVX2 loops) take 14-16 and 5.3-5.7 ns an
+element, 2-2.7 times as long as PyTorch's. It needs OpenBLAS's idle threads to sleep soon after a
+matrix product instead of spinning on the cores these threads need: OPENBLAS_THREAD_TIMEOUT=N (2^N
+cycles of spinning; OpenBLAS's default is N = 28) in the environment before NumPy is imported, N = 14
+in `examples/benchmark.py`. Without it, 2 threads made the hopper-size step slower, not faster
+(README, Benchmark).
 """
 
 from __future__ import annotations

@@ -6,34 +6,48 @@ end of the 200-step episode. Its goal steps (steps ending at x >= 0.45) are coun
 its action first has the other sign than its first action (or is 0); the run is then compared with the
 best schedule that begins with that push (README, "Why the hold is short").
 
+With --value, each run's V is also set against what its policy really gets: at the states that the
+schedules (k, j = 0, 2, ..., 60) reach in the rollout's T steps, V(s) and the policy's discounted return in the env
+from s (to gamma^t < 1e-3). It prints their correlation and means, and the real T-step value (schedule
+rewards + gamma^T return) of the schedule that V ranks first (reward sums + gamma^T V) and of the best.
+
     python examples/car_schedules.py                                            # the best schedules
     python examples/car_schedules.py runs/sweep-sparse_mountain_car/dove-seed*  # and each run's last episode
+    python examples/car_schedules.py --value runs/sweep-sparse_mountain_car/dove-seed*
 
-Prints one `key=value` line per first push sign, then one per run directory.
+Prints one `key=value` line per first push sign, then one per run directory (two with --value).
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 from dove_envs import sparse_mountain_car as car
 
+from dove_ref.agent import DOVE
 from dove_ref.checkpoint import load_checkpoint
+from dove_ref.mlp import predict
 from dove_ref.tasks import TASKS
 
 
-def schedule_goal_steps(sign: float, k: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """Goal steps of the schedules (sign for k steps, -sign for j, then sign), k and j int arrays of one shape."""
+def schedule_steps(sign: float, k: np.ndarray, j: np.ndarray, steps: int) -> Iterator[tuple[np.ndarray, ...]]:
+    """(state, action, next state) at each of the first `steps` steps of the schedules (sign for k steps,
+    -sign for j, then sign) from the start, k and j int arrays of one shape; states (..., 2), actions (..., 1)."""
     k, j = np.broadcast_arrays(np.asarray(k), np.asarray(j))
     state = np.broadcast_to(np.array([car.START_POSITION, 0.0]), (*k.shape, 2))
-    goal_steps = np.zeros(k.shape, dtype=int)
-    for t in range(car.EPISODE_STEPS):
+    for t in range(steps):
         action = np.where((t >= k) & (t < k + j), -sign, sign)[..., None]
-        state = car.dynamics(state, action)
-        goal_steps += car.goal(state)
-    return goal_steps
+        next_state = car.dynamics(state, action)
+        yield state, action, next_state
+        state = next_state
+
+
+def schedule_goal_steps(sign: float, k: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Goal steps of the schedules (see `schedule_steps`) over the episode."""
+    return sum(car.goal(s_next).astype(int) for _, _, s_next in schedule_steps(sign, k, j, car.EPISODE_STEPS))
 
 
 def best_schedule(sign: float, k: np.ndarray | int, max_j: int = 150) -> tuple[int, int, int]:
@@ -52,29 +66,69 @@ def first_push(actions: np.ndarray) -> tuple[float, int]:
     return sign, int(off[0]) if off.size else len(actions)
 
 
-def last_episode(run_dir: Path) -> tuple[np.ndarray, int]:
-    """The actions (200,) of a car run's last episode, from its checkpoint, and its goal steps."""
+def load_car_run(run_dir: Path) -> DOVE:
+    """The agent of a car run's checkpoint (after its last episode)."""
     env = TASKS["sparse_mountain_car"].make_env()
     agent = load_checkpoint(run_dir / "checkpoint.npz", env.observation_space, env.action_space)
     if agent.memory.dims != (2, 1) or len(agent.memory) < car.EPISODE_STEPS:
         raise ValueError(f"{run_dir}: expected a sparse_mountain_car run of at least one episode")
+    return agent
+
+
+def last_episode(agent: DOVE) -> tuple[np.ndarray, int]:
+    """The actions (200,) of a car run's last episode, from its memory, and its goal steps."""
     tail = slice(-car.EPISODE_STEPS, None)
     return agent.memory.a[tail, 0], int(car.goal(agent.memory.s_next[tail]).sum())
+
+
+def policy_returns(agent: DOVE, states: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+    """The agent's policy's discounted return in the env (N,) from each of `states` (N, 2), to gamma^t < tol."""
+    gamma, ret = agent.config.gamma, np.zeros(len(states))
+    for t in range(int(np.ceil(np.log(tol) / np.log(gamma)))):
+        action = agent.act(states)
+        ret += gamma**t * car.reward(states, action)
+        states = car.dynamics(states, action)
+    return ret
+
+
+def value_check(agent: DOVE, max_push: int = 60, every: int = 2) -> dict[str, float]:
+    """V against the policy's real return at the states the schedules (k, j = 0, every, ..., max_push)
+    reach in T steps (module docstring)."""
+    gamma, T = agent.config.gamma, agent.config.T
+    pushes = np.arange(0, max_push + 1, every)
+    k, j = (a.ravel() for a in np.meshgrid(pushes, pushes, indexing="ij"))
+    values, returns, reward_sums = [], [], []
+    for sign in (-1.0, 1.0):
+        steps = list(schedule_steps(sign, k, j, T))
+        s_T = steps[-1][2]
+        values.append(predict(agent.value, s_T)[:, 0])
+        returns.append(policy_returns(agent, s_T))
+        reward_sums.append(sum(gamma**t * car.reward(s, a) for t, (s, a, _) in enumerate(steps)))
+    v, ret, r = (np.concatenate(x) for x in (values, returns, reward_sums))
+    real = r + gamma**T * ret
+    return {"corr_value_return": float(np.corrcoef(v, ret)[0, 1]), "mean_value": float(v.mean()),
+            "mean_return": float(ret.mean()), "value_pick_real": float(real[np.argmax(r + gamma**T * v)]),
+            "best_real": float(real.max())}
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", nargs="*", type=Path, help="run directories of sparse_mountain_car")
+    parser.add_argument("--value", action="store_true", help="also set each run's V against its real returns")
     args = parser.parse_args(argv)
     for sign in (-1.0, 1.0):
         goal_steps, k, j = best_schedule(sign, np.arange(1, 121))
         print(f"best first_push={sign:+.0f} k={k} j={j} goal_steps={goal_steps}", flush=True)
     for run_dir in args.runs:
-        actions, goal_steps = last_episode(run_dir)
+        agent = load_car_run(run_dir)
+        actions, goal_steps = last_episode(agent)
         sign, k = first_push(actions)
         best, _, j = best_schedule(sign, k)
         print(f"run={run_dir} first_push={sign:+.0f} k={k} goal_steps={goal_steps} "
               f"best_with_that_push={best} best_j={j}", flush=True)
+        if args.value:
+            print(f"value run={run_dir} " + " ".join(f"{key}={x:.3f}" for key, x in value_check(agent).items()),
+                  flush=True)
 
 
 if __name__ == "__main__":

@@ -3,12 +3,15 @@
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import dove_envs  # noqa: F401  (registers the envs)
 import gymnasium as gym
 import numpy as np
 import pytest
+from dove_envs.sparse_mountain_car import START_POSITION
 
+from dove_ref.config import Config
 from dove_ref.runs import run
 from tests.builders import load_example
 from tests.test_runs import records, tiny_task
@@ -45,3 +48,28 @@ def test_the_script_prints_the_best_schedules_and_each_runs_last_episode(tmp_pat
     assert out[:2] == ["best first_push=-1 k=19 j=90 goal_steps=135", "best first_push=+1 k=1 j=20 goal_steps=133"]
     assert out[2].startswith(f"run={tmp_path / 'run'} first_push=")
     assert f" goal_steps={records(tmp_path / 'run')[-1]['goal_steps']} " in out[2]
+
+
+def test_policy_returns_equal_the_discounted_rewards_of_the_env_stepped_with_the_policy():
+    env = gym.make("dove_envs/SparseMountainCar-v0", max_episode_steps=None)
+    pump = SimpleNamespace(config=Config(), act=lambda s: np.where(np.asarray(s)[..., 1:] >= 0, 0.9, -0.7))
+    obs, _ = env.reset(seed=0)
+    gamma, expected, in_goal = pump.config.gamma, 0.0, 0
+    for t in range(250):
+        obs, r, _, _, info = env.step(pump.act(obs))
+        expected, in_goal = expected + gamma**t * r, in_goal + info["in_goal"]
+    assert in_goal > 100  # the goal's reward is in the sum, not only the control cost
+    start = np.array([[START_POSITION, 0.0]])
+    got = load_schedules().policy_returns(pump, start, tol=gamma**249.5)  # 250 steps
+    np.testing.assert_allclose(got, [expected], rtol=1e-12)
+
+
+def test_the_value_check_prints_the_value_against_the_policys_returns(tmp_path, capsys):
+    run(tiny_task("sparse_mountain_car"), tiny_task("sparse_mountain_car").config, tmp_path / "run", quiet=True)
+    load_schedules().main(["--value", str(tmp_path / "run")])
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert line.startswith(f"value run={tmp_path / 'run'} corr_value_return=")
+    numbers = dict(item.split("=") for item in line.split()[2:])
+    assert list(numbers) == ["corr_value_return", "mean_value", "mean_return", "value_pick_real", "best_real"]
+    assert -1.0 <= float(numbers["corr_value_return"]) <= 1.0
+    assert float(numbers["value_pick_real"]) <= float(numbers["best_real"])
