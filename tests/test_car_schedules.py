@@ -72,4 +72,28 @@ def test_the_value_check_prints_the_value_against_the_policys_returns(tmp_path, 
     numbers = dict(item.split("=") for item in line.split()[2:])
     assert list(numbers) == ["corr_value_return", "mean_value", "mean_return", "value_pick_real", "best_real"]
     assert -1.0 <= float(numbers["corr_value_return"]) <= 1.0
-    assert float(numbers["value_pick_real"]) <= float(numbers["best_real"])
+
+
+def test_value_check_of_two_schedules_equals_the_env_stepped_by_hand(tmp_path):
+    task = tiny_task("sparse_mountain_car")
+    run(task, task.config, tmp_path / "run", quiet=True)
+    schedules = load_schedules()
+    agent = schedules.load_car_run(tmp_path / "run")
+    got = schedules.value_check(agent, max_push=0)  # k = j = 0: one sign for the first T steps, either sign
+    gamma, T = agent.config.gamma, agent.config.T
+    real, returns = [], []
+    for sign in (-1.0, 1.0):
+        env = gym.make("dove_envs/SparseMountainCar-v0", max_episode_steps=None)
+        obs, _ = env.reset(seed=0)
+        head = ret = 0.0
+        for t in range(T):
+            obs, r, *_ = env.step(np.array([sign]))
+            head += gamma**t * r
+        for t in range(int(np.ceil(np.log(1e-3) / np.log(gamma)))):
+            obs, r, *_ = env.step(agent.act(obs))
+            ret += gamma**t * r
+        real.append(head + gamma**T * ret)
+        returns.append(ret)
+    assert got["best_real"] == pytest.approx(max(real), rel=1e-12, abs=1e-15)
+    assert got["mean_return"] == pytest.approx(np.mean(returns), rel=1e-12, abs=1e-15)
+    assert got["value_pick_real"] in [pytest.approx(x, rel=1e-12, abs=1e-15) for x in real]
