@@ -23,6 +23,14 @@ def load_schedules():
     return load_example("car_schedules")
 
 
+@pytest.fixture(scope="module")
+def car_run(tmp_path_factory):
+    """One tiny car run, read (never written) by the tests of the script on a run directory."""
+    out = tmp_path_factory.mktemp("car") / "run"
+    run(tiny_task("sparse_mountain_car"), tiny_task("sparse_mountain_car").config, out, quiet=True)
+    return out
+
+
 @pytest.mark.parametrize("sign,k,j", [(-1.0, 19, 90), (1.0, 4, 24), (1.0, 57, 22), (-1.0, 0, 0), (1.0, 200, 0)])
 def test_schedule_goal_steps_equal_the_env_stepped_with_the_schedule(sign, k, j):
     env = gym.make("dove_envs/SparseMountainCar-v0")
@@ -41,13 +49,12 @@ def test_first_push_counts_the_steps_before_the_action_changes_sign():
     assert first_push(np.array([-1.0, -0.6, -0.55])) == (-1.0, 3)
 
 
-def test_the_script_prints_the_best_schedules_and_each_runs_last_episode(tmp_path):
-    run(tiny_task("sparse_mountain_car"), tiny_task("sparse_mountain_car").config, tmp_path / "run")
-    out = subprocess.run([sys.executable, str(ROOT / "examples" / "car_schedules.py"), str(tmp_path / "run")],
+def test_the_script_prints_the_best_schedules_and_each_runs_last_episode(car_run):
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "car_schedules.py"), str(car_run)],
                          capture_output=True, text=True, check=True).stdout.splitlines()
     assert out[:2] == ["best first_push=-1 k=19 j=90 goal_steps=135", "best first_push=+1 k=1 j=20 goal_steps=133"]
-    assert out[2].startswith(f"run={tmp_path / 'run'} first_push=")
-    assert f" goal_steps={records(tmp_path / 'run')[-1]['goal_steps']} " in out[2]
+    assert out[2].startswith(f"run={car_run} first_push=")
+    assert f" goal_steps={records(car_run)[-1]['goal_steps']} " in out[2]
 
 
 def test_policy_returns_equal_the_discounted_rewards_of_the_env_stepped_with_the_policy():
@@ -64,21 +71,18 @@ def test_policy_returns_equal_the_discounted_rewards_of_the_env_stepped_with_the
     np.testing.assert_allclose(got, [expected], rtol=1e-12)
 
 
-def test_the_value_check_prints_the_value_against_the_policys_returns(tmp_path, capsys):
-    run(tiny_task("sparse_mountain_car"), tiny_task("sparse_mountain_car").config, tmp_path / "run", quiet=True)
-    load_schedules().main(["--value", str(tmp_path / "run")])
+def test_the_value_check_prints_the_value_against_the_policys_returns(car_run, capsys):
+    load_schedules().main(["--value", str(car_run)])
     line = capsys.readouterr().out.splitlines()[-1]
-    assert line.startswith(f"value run={tmp_path / 'run'} corr_value_return=")
+    assert line.startswith(f"value run={car_run} corr_value_return=")
     numbers = dict(item.split("=") for item in line.split()[2:])
     assert list(numbers) == ["corr_value_return", "mean_value", "mean_return", "value_pick_real", "best_real"]
     assert -1.0 <= float(numbers["corr_value_return"]) <= 1.0
 
 
-def test_value_check_of_two_schedules_equals_the_env_stepped_by_hand(tmp_path):
-    task = tiny_task("sparse_mountain_car")
-    run(task, task.config, tmp_path / "run", quiet=True)
+def test_value_check_of_two_schedules_equals_the_env_stepped_by_hand(car_run):
     schedules = load_schedules()
-    agent = schedules.load_car_run(tmp_path / "run")
+    agent = schedules.load_car_run(car_run)
     got = schedules.value_check(agent, max_push=0)  # k = j = 0: one sign for the first T steps, either sign
     gamma, T = agent.config.gamma, agent.config.T
     real, returns = [], []
