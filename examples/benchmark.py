@@ -20,6 +20,13 @@ What it times, in one run (medians over --repeats repetitions after --warmup war
               relative from the same parameters; ratio_numpy_torch = NumPy median / PyTorch median.
               PyTorch runs in a child process, so that neither library's idle threads (OpenBLAS and
               OpenMP spin a while after each call) compete with the other's work.
+  ufuncs      nanoseconds per element of np.tanh and np.exp (the models' swish: s(z) = 1 / (1 + e^-z)),
+              in place on one block of 2^15 standard-normal numbers (`dove_ref.blocks.BLOCK_ELEMENTS`,
+              as the step calls them), one thread; with torch importable, torch.tanh and torch.exp
+              likewise. With the step part, the table then gives the elements that one step passes
+              through each (counted analytically, `step_transcendentals`) and their time at each
+              library's speed: the share of the step that a faster tanh or exp formula would change,
+              which NumPy's results fix (any other formula rounds some elements differently).
   model       one epoch of model training, `ensemble.fit_model` with steps = D / 256, on D = 10,000
               and 100,000 stored transitions (pendulum dimensions n=3 m=1, the default Config model:
               M=5 particles, 128x128 swish, minibatch 256).
@@ -50,17 +57,19 @@ Flags:
                       default 1). With N > 1 it also sets OPENBLAS_THREAD_TIMEOUT=14 before NumPy is
                       imported (unless it is set already), so that OpenBLAS's idle threads sleep
                       instead of spinning on the cores these threads need
-  --parts P [P ...]   what to run (peak step model env concurrent; default peak step model env)
+  --parts P [P ...]   what to run (peak ufuncs step model env concurrent; default all but concurrent)
   --no-keep-memory    leave glibc's defaults alone. By default both processes (NumPy's and torch's)
                       keep freed memory, as every example does (`dove_ref.runs.keep_freed_memory`,
                       glibc's mallopt), so that large temporaries are not faulted in afresh each time
   --smoke             tiny sizes everywhere (a run of a few seconds, for the tests; numbers mean nothing)
 
-JSON: {"machine": {...}, "peak": {...}, "step": [one object per size], "model": [...], "env": [...],
-"concurrent": [one object per size, with "copies" and "per_step_s" = median_s / copies]}.
+JSON: {"machine": {...}, "peak": {...}, "ufuncs": {"numpy": {"tanh_ns": ..., "exp_ns": ...}, "torch": the
+same or null}, "step": [one object per size], "model": [...], "env": [...], "concurrent": [one object per
+size, with "copies" and "per_step_s" = median_s / copies]}.
 Every timed object has "size" (its name), "median_s", "min_s", "max_s", "spread" ((max - min) /
 median) and "times_s"; step objects also have "flops", "gflops", "frac_peak", "torch" (the same
-timing keys, or null), "ratio_numpy_torch" (or null) and "check" (J and value loss of both).
+timing keys, or null), "ratio_numpy_torch" (or null), "check" (J and value loss of both), and
+"tanh_elements" and "exp_elements".
 """
 
 from __future__ import annotations
@@ -80,8 +89,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-torch", action="store_true")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--elementwise-threads", type=int, default=1)
-    p.add_argument("--parts", nargs="+", default=["peak", "step", "model", "env"],
-                   choices=["peak", "step", "model", "env", "concurrent"])
+    p.add_argument("--parts", nargs="+", default=["peak", "ufuncs", "step", "model", "env"],
+                   choices=["peak", "ufuncs", "step", "model", "env", "concurrent"])
     p.add_argument("--keep-memory", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--smoke", action="store_true")
     args = p.parse_args(argv)
@@ -112,7 +121,7 @@ import numpy as np  # noqa: E402
 
 from dove_ref.adam import adam_init  # noqa: E402
 from dove_ref.agent import policy_value_step  # noqa: E402
-from dove_ref.blocks import set_threads  # noqa: E402
+from dove_ref.blocks import BLOCK_ELEMENTS, set_threads  # noqa: E402
 from dove_ref.config import Config  # noqa: E402
 from dove_ref.ensemble import fit_model  # noqa: E402
 from dove_ref.memory import Memory  # noqa: E402
@@ -169,6 +178,30 @@ def step_flops(n: int, m: int, H: int, M: int, B: int, T: int) -> int:
     policy_step = rollout + T * (pol["backward"] + mod["backward"]) + val["backward"]
     v = matmul_flops((n, H, H, 1), B, first_dx=False)
     return policy_step + rollout + v["forward"] + v["backward"]
+
+
+def step_transcendentals(n: int, m: int, H: int, M: int, B: int, T: int) -> dict:
+    """Elements that one policy_value_step passes through tanh and exp: two rollouts of T steps on M B
+    rows (the policy step's and the value step's), each step a policy (two tanh layers of H and a tanh
+    output of m) and a model (two swish layers of H: one exp each), then V(s_T) (two tanh layers); and
+    on the B rows of s0 the squash penalty's policy (its hidden layers) and the value loss's V."""
+    R = M * B
+    rollout_tanh = T * R * (2 * H + m) + R * 2 * H
+    return {"tanh": 2 * rollout_tanh + 2 * B * 2 * H, "exp": 2 * T * R * 2 * H}
+
+
+UFUNC_CALLS = 64
+"""Calls per timed repetition of a ufunc on one block (about 1 ms for NumPy's tanh)."""
+
+
+def ufunc_block() -> np.ndarray:
+    return np.random.default_rng(0).standard_normal(BLOCK_ELEMENTS)
+
+
+def ns_per_element(fn: Callable[[], object], repeats: int, warmup: int) -> float:
+    """Median ns per element of fn(), one call on a ufunc_block(), timed UFUNC_CALLS calls at a time."""
+    t = timed(lambda: [fn() for _ in range(UFUNC_CALLS)], repeats, warmup)
+    return t["median_s"] / (UFUNC_CALLS * BLOCK_ELEMENTS) * 1e9
 
 
 # --- the step's inputs -------------------------------------------------------------------------------
@@ -282,7 +315,8 @@ def torch_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg
 
 
 def torch_worker(task: str, arg, repeats: int, warmup: int, threads: int, keep_memory: bool = False) -> dict:
-    """Runs in the child process: the torch peak ('peak', n) or step ('step', size dict) timing."""
+    """Runs in the child process: the torch peak ('peak', n), ufuncs ('ufuncs', None) or step ('step', size
+    dict) timing."""
     import torch
 
     if keep_memory:
@@ -294,6 +328,12 @@ def torch_worker(task: str, arg, repeats: int, warmup: int, threads: int, keep_m
         B = torch.randn(arg, arg, dtype=torch.float64, generator=g)
         return {**timed(lambda: A @ B, repeats, warmup), "version": torch.__version__,
                 "threads": torch.get_num_threads()}
+    if task == "ufuncs":  # one thread, as NumPy's ufuncs
+        torch.set_num_threads(1)
+        x = torch.from_numpy(ufunc_block())
+        y = torch.empty_like(x)
+        return {f"{name}_ns": ns_per_element(lambda f=f: f(x, out=y), repeats, warmup)
+                for name, f in (("tanh", torch.tanh), ("exp", torch.exp))}
     run, fresh = torch_step(*step_inputs(arg))
     J, _, loss = run(fresh())
     for _ in range(warmup):
@@ -345,10 +385,22 @@ def run_peak(args, torch_proc: TorchProcess | None) -> dict:
     return res
 
 
+def run_ufuncs(args, torch_proc: TorchProcess | None) -> dict:
+    x = ufunc_block()
+    y = np.empty_like(x)
+    res = {"numpy": {f"{name}_ns": ns_per_element(lambda f=f: f(x, out=y), args.repeats, args.warmup)
+                     for name, f in (("tanh", np.tanh), ("exp", np.exp))}, "torch": None}
+    if torch_proc is not None:
+        res["torch"] = torch_proc.run("ufuncs", None, args.repeats, args.warmup)
+    return res
+
+
 def run_step(name: str, size: dict, args, torch_proc: TorchProcess | None, peak: float | None) -> dict:
     policy, value, model, s0, cfg = step_inputs(size)
     run_np = numpy_step(policy, value, model, s0, cfg)
-    res = {"size": name, **size, "flops": step_flops(**size)}
+    counts = step_transcendentals(**size)
+    res = {"size": name, **size, "flops": step_flops(**size), "tanh_elements": counts["tanh"],
+           "exp_elements": counts["exp"]}
     J_np, _, loss_np = run_np()
     res.update(timed(run_np, args.repeats, args.warmup))
     res["gflops"] = res["flops"] / res["median_s"] / 1e9
@@ -489,6 +541,8 @@ def print_table(results: dict) -> None:
             ratio = f"{r['ratio_numpy_torch']:.2f}" if r["ratio_numpy_torch"] else "-"
             print(f"| {r['size']} {dims} | {ms(r['median_s'])} ({r['spread']:.0%}) | {r['flops'] / 1e9:.2f} | "
                   f"{r['gflops']:.1f} | {frac} | {tor} | {ratio} |")
+    if results.get("ufuncs"):
+        print_ufuncs(results["ufuncs"], results["step"])
     if results.get("model"):
         print("\nmodel training, one epoch (fit_model, n=3 m=1, M=5, 128x128 swish, batch 256)")
         print("| data | steps | ms (spread) | GFLOP | GFLOP/s | % peak |")
@@ -511,15 +565,40 @@ def print_table(results: dict) -> None:
             print(f"| {r['size']} | {r['copies']} | {ms(r['median_s'])} ({r['spread']:.0%}) | {ms(r['per_step_s'])} |")
 
 
+def ufunc_ms(step: dict, ns: dict) -> float:
+    """The time of a step's tanh and exp elements at the per-element times ns ({'tanh_ns', 'exp_ns'})."""
+    return (step["tanh_elements"] * ns["tanh_ns"] + step["exp_elements"] * ns["exp_ns"]) / 1e6
+
+
+def print_ufuncs(ufuncs: dict, steps: list[dict]) -> None:
+    lib = {"numpy": ufuncs["numpy"], **({"torch": ufuncs["torch"]} if ufuncs["torch"] else {})}
+    speeds = "; ".join(f"{k} tanh {v['tanh_ns']:.2f}, exp {v['exp_ns']:.2f}" for k, v in lib.items())
+    print(f"\nufuncs, ns per element (one thread, in place on {BLOCK_ELEMENTS} numbers): {speeds}")
+    if not steps:
+        return
+    print("\ntanh and exp in one step: elements, and their time at each library's one-thread speed")
+    print("| size | tanh elements | exp elements | numpy ms | torch ms | numpy - torch | step: numpy - torch |")
+    print("|---|---|---|---|---|---|---|")
+    for r in steps:
+        np_ms = ufunc_ms(r, lib["numpy"])
+        t_ms = ufunc_ms(r, lib["torch"]) if "torch" in lib else None
+        diff = f"{np_ms - t_ms:.1f}" if t_ms is not None else "-"
+        step_diff = ms(r["median_s"] - r["torch"]["median_s"]) if r["torch"] else "-"
+        t_str = f"{t_ms:.1f}" if t_ms is not None else "-"
+        print(f"| {r['size']} | {r['tanh_elements']:,} | {r['exp_elements']:,} | {np_ms:.1f} | {t_str} | {diff} | "
+              f"{step_diff} |")
+
+
 def main(args: argparse.Namespace) -> dict:
     import importlib.util
 
-    results: dict = {"machine": machine_info(), "peak": None, "step": [], "model": [], "env": [], "concurrent": []}
+    results: dict = {"machine": machine_info(), "peak": None, "ufuncs": None, "step": [], "model": [], "env": [],
+                     "concurrent": []}
     results["machine"]["keep_memory"] = keep_freed_memory() if args.keep_memory else False
     results["machine"]["elementwise_threads"] = args.elementwise_threads
     previous_threads = set_threads(args.elementwise_threads)
     torch_proc = None
-    if not args.no_torch and ("step" in args.parts or "peak" in args.parts):
+    if not args.no_torch and {"peak", "ufuncs", "step"} & set(args.parts):
         if importlib.util.find_spec("torch") is None:
             print("torch is not importable: skipping the PyTorch comparison", file=sys.stderr)
         else:
@@ -551,6 +630,8 @@ def run_parts(args: argparse.Namespace, results: dict, torch_proc: TorchProcess 
             results["machine"]["torch"] = results["peak"]["torch_version"]
             results["machine"]["torch_threads"] = results["peak"]["torch_threads"]
         print(f"peak {peak:.1f} GFLOP/s", file=sys.stderr)
+    if "ufuncs" in args.parts:
+        results["ufuncs"] = run_ufuncs(args, torch_proc)
     if "step" in args.parts:
         for name in names:
             results["step"].append(run_step(name, sizes[name], args, torch_proc, peak))

@@ -42,14 +42,17 @@ def run_smoke(tmp_path: Path, *flags: str) -> dict:
 
 def test_smoke_run_writes_the_documented_json(tmp_path, capsys):
     data = run_smoke(tmp_path, "--no-torch")
-    assert set(data) == {"machine", "peak", "step", "model", "env", "concurrent"}
+    assert set(data) == {"machine", "peak", "ufuncs", "step", "model", "env", "concurrent"}
     assert data["concurrent"] == []  # not a default part
+    assert data["ufuncs"]["torch"] is None and data["ufuncs"]["numpy"]["tanh_ns"] > 0
+    assert data["ufuncs"]["numpy"]["exp_ns"] > 0
     assert {"numpy", "cores", "cpu"} <= set(data["machine"])
     check_timing(data["peak"])
     assert data["peak"]["gflops"] > 0
     (step,) = data["step"]
     check_timing(step)
-    step_keys = {"n", "m", "H", "M", "B", "T", "flops", "gflops", "frac_peak", "torch", "ratio_numpy_torch", "check"}
+    step_keys = {"n", "m", "H", "M", "B", "T", "flops", "gflops", "frac_peak", "torch", "ratio_numpy_torch", "check",
+                 "tanh_elements", "exp_elements"}
     assert step_keys <= set(step)
     assert step["torch"] is None and step["ratio_numpy_torch"] is None and step["flops"] > 0
     assert np.isfinite(step["check"]["J_numpy"]) and np.isfinite(step["check"]["value_loss_numpy"])
@@ -63,7 +66,7 @@ def test_smoke_run_writes_the_documented_json(tmp_path, capsys):
         check_timing(obj)
         assert obj["steps_per_s"] > 0
     printed = capsys.readouterr().out
-    assert "| size |" in printed and "numpy/torch" in printed
+    assert "| size |" in printed and "numpy/torch" in printed and "tanh and exp in one step" in printed
 
 
 def test_concurrent_part_times_one_copy_of_the_step_per_core(tmp_path, capsys):
@@ -89,6 +92,29 @@ def test_smoke_run_with_torch_agrees_and_gives_the_ratio(tmp_path):
     check_timing(step["torch"], named=False)
     assert step["check"]["agree"], step["check"]
     assert step["ratio_numpy_torch"] == pytest.approx(step["median_s"] / step["torch"]["median_s"])
+
+
+@pytest.mark.parametrize("size", ["tiny", "pendulum"])
+def test_tanh_and_exp_counts_are_the_elements_one_step_passes_through_them(size, monkeypatch):
+    """step_transcendentals against np.tanh and np.exp counted as the step calls them."""
+    bench = load_benchmark()
+    dims = {**bench.SMOKE_STEP_SIZES, **bench.STEP_SIZES}[size]
+    counted = {"tanh": 0, "exp": 0}
+
+    def counting(name):
+        ufunc = getattr(np, name)
+
+        def call(x, *args, **kwargs):
+            counted[name] += np.size(x)
+            return ufunc(x, *args, **kwargs)
+
+        return call
+
+    run = bench.numpy_step(*bench.step_inputs(dims))
+    for name in counted:
+        monkeypatch.setattr(np, name, counting(name))
+    run()
+    assert bench.step_transcendentals(**dims) == counted
 
 
 def test_flop_count_of_one_layer():
