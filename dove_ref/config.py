@@ -25,9 +25,10 @@ def _is_int(value: object) -> bool:
 @dataclass(frozen=True)
 class Config:
     # --- Algorithm 1 -------------------------------------------------------------------------------
-    K: int = 21
+    K: int = 25
     """Episodes (Algorithm 1, outer loop). Ours: on the sparse pendulum (seeds 0-4) the last seed to
-    swing up and hold (seed 0) does from episode 21 on; at K = 20 it ended at 42 of 200 goal steps."""
+    swing up and hold (seed 0) does so in episodes 23-25 on both machines of the README; at K = 21 it
+    ended at 0 of 200 goal steps on one of them, and at K = 20 at 42 on the other."""
     N: int | None = None
     """Environment steps per episode (Algorithm 1); None runs until the env ends the episode."""
     B: int = 100
