@@ -25,8 +25,8 @@ What it times, in one run (medians over --repeats repetitions after --warmup war
               as the step calls them), one thread; with torch importable, torch.tanh and torch.exp
               likewise. With the step part, the table then gives the elements that one step passes
               through each (counted analytically, `step_transcendentals`) and their time at each
-              library's speed: the share of the step that a faster tanh or exp formula would change,
-              which NumPy's results fix (any other formula rounds some elements differently).
+              library's speed: how much of the step is in the two ufuncs whose formulas our results
+              fix (any other formula would round some elements differently).
   model       one epoch of model training, `ensemble.fit_model` with steps = D / 256, on D = 10,000
               and 100,000 stored transitions (pendulum dimensions n=3 m=1, the default Config model:
               M=5 particles, 128x128 swish, minibatch 256).
@@ -198,10 +198,14 @@ def ufunc_block() -> np.ndarray:
     return np.random.default_rng(0).standard_normal(BLOCK_ELEMENTS)
 
 
-def ns_per_element(fn: Callable[[], object], repeats: int, warmup: int) -> float:
-    """Median ns per element of fn(), one call on a ufunc_block(), timed UFUNC_CALLS calls at a time."""
-    t = timed(lambda: [fn() for _ in range(UFUNC_CALLS)], repeats, warmup)
-    return t["median_s"] / (UFUNC_CALLS * BLOCK_ELEMENTS) * 1e9
+def ufunc_ns(tanh: Callable, exp: Callable, x, y, repeats: int, warmup: int) -> dict:
+    """{'tanh_ns', 'exp_ns'}: the median ns per element of tanh(x, out=y) and exp(x, out=y), x and y
+    one block (NumPy arrays or tensors), timed UFUNC_CALLS calls at a time."""
+    def ns(f: Callable) -> float:
+        t = timed(lambda: [f(x, out=y) for _ in range(UFUNC_CALLS)], repeats, warmup)
+        return t["median_s"] / (UFUNC_CALLS * BLOCK_ELEMENTS) * 1e9
+
+    return {"tanh_ns": ns(tanh), "exp_ns": ns(exp)}
 
 
 # --- the step's inputs -------------------------------------------------------------------------------
@@ -331,9 +335,7 @@ def torch_worker(task: str, arg, repeats: int, warmup: int, threads: int, keep_m
     if task == "ufuncs":  # one thread, as NumPy's ufuncs
         torch.set_num_threads(1)
         x = torch.from_numpy(ufunc_block())
-        y = torch.empty_like(x)
-        return {f"{name}_ns": ns_per_element(lambda f=f: f(x, out=y), repeats, warmup)
-                for name, f in (("tanh", torch.tanh), ("exp", torch.exp))}
+        return ufunc_ns(torch.tanh, torch.exp, x, torch.empty_like(x), repeats, warmup)
     run, fresh = torch_step(*step_inputs(arg))
     J, _, loss = run(fresh())
     for _ in range(warmup):
@@ -387,9 +389,7 @@ def run_peak(args, torch_proc: TorchProcess | None) -> dict:
 
 def run_ufuncs(args, torch_proc: TorchProcess | None) -> dict:
     x = ufunc_block()
-    y = np.empty_like(x)
-    res = {"numpy": {f"{name}_ns": ns_per_element(lambda f=f: f(x, out=y), args.repeats, args.warmup)
-                     for name, f in (("tanh", np.tanh), ("exp", np.exp))}, "torch": None}
+    res = {"numpy": ufunc_ns(np.tanh, np.exp, x, np.empty_like(x), args.repeats, args.warmup), "torch": None}
     if torch_proc is not None:
         res["torch"] = torch_proc.run("ufuncs", None, args.repeats, args.warmup)
     return res
