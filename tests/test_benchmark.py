@@ -87,7 +87,8 @@ def test_elementwise_threads_are_recorded_and_reset_afterwards(tmp_path):
 
 def test_smoke_run_with_torch_agrees_and_gives_the_ratio(tmp_path):
     pytest.importorskip("torch")
-    data = run_smoke(tmp_path, "--parts", "step")
+    data = run_smoke(tmp_path, "--parts", "ufuncs", "step")
+    assert set(data["ufuncs"]["torch"]) == {"tanh_ns", "exp_ns"} and min(data["ufuncs"]["torch"].values()) > 0
     (step,) = data["step"]
     check_timing(step["torch"], named=False)
     assert step["check"]["agree"], step["check"]
