@@ -38,30 +38,17 @@ What it times, in one run (medians over --repeats repetitions after --warmup war
               NumPy step could give. Run it with --threads 1, so that BLAS does not thread as well:
                   python examples/benchmark.py --parts concurrent --threads 1
 
+The code: this script (the command line, the parts, the JSON), `benchmark_work.py` (the sizes, the
+step's inputs, what is counted, `timed`), `benchmark_torch.py` (the PyTorch step and its child process,
+on `torch_dove.py`'s networks, which `torch_oracle.py` uses too) and `benchmark_report.py` (the tables).
+
 FLOPs are matmul FLOPs only (2 m k n per product), counted analytically for the products the step
 needs: forward products, and in the backward pass the weight and input gradients of the policy but
 only the input gradients of the models and of the terminal value (their weights are not trained by
 the step; this is also what autograd computes). Elementwise work is excluded from the count.
 GFLOP/s = FLOPs / median time; frac_peak = GFLOP/s / peak GFLOP/s.
 
-Flags:
-  --sizes S [S ...]   step sizes to run (pendulum hopper humanoid; default all three)
-  --repeats N         timed repetitions per measurement (default 5)
-  --warmup N          untimed warm-up runs before them (default 1)
-  --json FILE         also write the results as JSON to FILE
-  --no-torch          skip the PyTorch comparison even if torch is importable
-  --threads N         BLAS threads for NumPy (OPENBLAS/OMP/MKL_NUM_THREADS, set before NumPy is
-                      imported) and torch.set_num_threads(N); default: the BLAS default (all cores)
-  --elementwise-threads N
-                      share mlp's elementwise blocks among N threads (`dove_ref.blocks.set_threads`;
-                      default 1). With N > 1 it also sets OPENBLAS_THREAD_TIMEOUT=14 before NumPy is
-                      imported (unless it is set already), so that OpenBLAS's idle threads sleep
-                      instead of spinning on the cores these threads need
-  --parts P [P ...]   what to run (peak ufuncs step model env concurrent; default all but concurrent)
-  --no-keep-memory    leave glibc's defaults alone. By default both processes (NumPy's and torch's)
-                      keep freed memory, as every example does (`dove_ref.runs.keep_freed_memory`,
-                      glibc's mallopt), so that large temporaries are not faulted in afresh each time
-  --smoke             tiny sizes everywhere (a run of a few seconds, for the tests; numbers mean nothing)
+Flags: `python examples/benchmark.py --help`.
 
 JSON: {"machine": {...}, "peak": {...}, "ufuncs": {"numpy": {"tanh_ns": ..., "exp_ns": ...}, "torch": the
 same or null}, "step": [one object per size], "model": [...], "env": [...], "concurrent": [one object per
@@ -78,21 +65,36 @@ import argparse
 import os
 import sys
 
+THREAD_TIMEOUT = "14"
+"""OPENBLAS_THREAD_TIMEOUT with --elementwise-threads > 1: 2^14 cycles (a few microseconds) of spinning
+after a product, against OpenBLAS's default of 2^28; 12 and 16 measured as well (README, Benchmark)."""
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--sizes", nargs="+", default=None, help="step sizes (default all)")
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--warmup", type=int, default=1)
-    p.add_argument("--json", metavar="FILE", default=None)
-    p.add_argument("--no-torch", action="store_true")
-    p.add_argument("--threads", type=int, default=None)
-    p.add_argument("--elementwise-threads", type=int, default=1)
+    p.add_argument("--sizes", nargs="+", default=None, help="step sizes to run (pendulum hopper humanoid; default all)")
+    p.add_argument("--repeats", type=int, default=5, help="timed repetitions per measurement (default 5)")
+    p.add_argument("--warmup", type=int, default=1, help="untimed warm-up runs before them (default 1)")
+    p.add_argument("--json", metavar="FILE", default=None, help="also write the results as JSON to FILE")
+    p.add_argument("--no-torch", action="store_true", help="skip the PyTorch comparison even if torch is importable")
+    p.add_argument("--threads", type=int, default=None,
+                   help="BLAS threads for NumPy (OPENBLAS/OMP/MKL_NUM_THREADS, set before NumPy is imported) and "
+                        "torch.set_num_threads(N); default: the BLAS default (all cores)")
+    p.add_argument("--elementwise-threads", type=int, default=1, metavar="N",
+                   help="share mlp's elementwise blocks among N threads (dove_ref.blocks.set_threads; default 1). "
+                        f"With N > 1 it also sets OPENBLAS_THREAD_TIMEOUT={THREAD_TIMEOUT} before NumPy is imported "
+                        "(unless it is set already), so that OpenBLAS's idle threads sleep instead of spinning on the "
+                        "cores these threads need")
     p.add_argument("--parts", nargs="+", default=["peak", "ufuncs", "step", "model", "env"],
-                   choices=["peak", "ufuncs", "step", "model", "env", "concurrent"])
-    p.add_argument("--keep-memory", action=argparse.BooleanOptionalAction, default=True)
-    p.add_argument("--smoke", action="store_true")
+                   choices=["peak", "ufuncs", "step", "model", "env", "concurrent"],
+                   help="what to run (default all but concurrent)")
+    p.add_argument("--keep-memory", action=argparse.BooleanOptionalAction, default=True,
+                   help="both processes (NumPy's and torch's) keep freed memory, as every example does "
+                        "(dove_ref.runs.keep_freed_memory, glibc's mallopt), so that large temporaries are not "
+                        "faulted in afresh each time; --no-keep-memory leaves glibc's defaults alone")
+    p.add_argument("--smoke", action="store_true",
+                   help="tiny sizes everywhere (a run of a few seconds, for the tests; numbers mean nothing)")
     args = p.parse_args(argv)
     if args.repeats < 1 or args.warmup < 0 or args.elementwise_threads < 1:
         p.error("--repeats and --elementwise-threads must be >= 1, and --warmup >= 0")
@@ -103,271 +105,43 @@ ARGS = parse_args() if __name__ == "__main__" else None
 if ARGS is not None and ARGS.threads is not None:  # before NumPy is imported, or BLAS ignores it
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(ARGS.threads)
-THREAD_TIMEOUT = "14"
-"""OPENBLAS_THREAD_TIMEOUT with --elementwise-threads > 1: 2^14 cycles (a few microseconds) of spinning
-after a product, against OpenBLAS's default of 2^28; 12 and 16 measured as well (README, Benchmark)."""
 if ARGS is not None and ARGS.elementwise_threads > 1:
     os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", THREAD_TIMEOUT)
 
-import gc  # noqa: E402
-import itertools  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
 from concurrent.futures import ThreadPoolExecutor  # noqa: E402
 
 import numpy as np  # noqa: E402
+from benchmark_report import blas_threads, machine_info, ms, print_table  # noqa: E402
+from benchmark_torch import TorchProcess  # noqa: E402
+from benchmark_work import (  # noqa: E402
+    SMOKE_STEP_SIZES,
+    STEP_SIZES,
+    model_flops,
+    numpy_step,
+    step_flops,
+    step_inputs,
+    step_transcendentals,
+    timed,
+    ufunc_block,
+    ufunc_ns,
+)
 
 from dove_ref.adam import adam_init  # noqa: E402
-from dove_ref.agent import policy_value_step  # noqa: E402
-from dove_ref.blocks import BLOCK_ELEMENTS, set_threads  # noqa: E402
+from dove_ref.blocks import set_threads  # noqa: E402
 from dove_ref.config import Config  # noqa: E402
 from dove_ref.ensemble import fit_model  # noqa: E402
 from dove_ref.memory import Memory  # noqa: E402
-from dove_ref.mlp import Params, trainable_keys  # noqa: E402
-from dove_ref.networks import init_model, init_policy, init_value  # noqa: E402
+from dove_ref.mlp import trainable_keys  # noqa: E402
+from dove_ref.networks import init_model  # noqa: E402
 from dove_ref.runs import keep_freed_memory  # noqa: E402
 
-STEP_SIZES = {
-    "pendulum": {"n": 3, "m": 1, "H": 64, "M": 5, "B": 256, "T": 10},
-    "hopper": {"n": 11, "m": 3, "H": 200, "M": 5, "B": 512, "T": 15},
-    "humanoid": {"n": 45, "m": 17, "H": 400, "M": 5, "B": 1024, "T": 15},
-}
-SMOKE_STEP_SIZES = {"tiny": {"n": 3, "m": 1, "H": 8, "M": 3, "B": 16, "T": 3}}
 MODEL_DATA = [10_000, 100_000]
 MODEL_BATCH = 256
 PEAK_N = 4096
 ENV_STEPS = 2000
 AGREE_RTOL = 1e-10
-
-
-# --- timing ------------------------------------------------------------------------------------------
-
-
-def timed(fn: Callable[[], object], repeats: int, warmup: int) -> dict:
-    """Median, min, max and relative spread of fn()'s wall time over `repeats` runs after `warmup`."""
-    for _ in range(warmup):
-        fn()
-    gc.collect()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    med = float(np.median(times))
-    return {"median_s": med, "min_s": min(times), "max_s": max(times),
-            "spread": (max(times) - min(times)) / med, "times_s": times}
-
-
-def matmul_flops(sizes: tuple[int, ...], rows: int, *, weights: bool = True, first_dx: bool = True) -> dict:
-    """Matmul FLOPs of one MLP on `rows` rows: forward, and backward with/without weight gradients."""
-    layers = [2 * rows * a * b for a, b in itertools.pairwise(sizes)]
-    fwd = sum(layers)
-    dx = fwd if first_dx else fwd - layers[0]
-    return {"forward": fwd, "backward": dx + (fwd if weights else 0)}
-
-
-def step_flops(n: int, m: int, H: int, M: int, B: int, T: int) -> int:
-    """Matmul FLOPs of one policy_value_step (see the module docstring for what is counted)."""
-    R = M * B
-    pol = matmul_flops((n, H, H, m), R)
-    mod = matmul_flops((n + m, H, H, n + 1), R, weights=False)
-    val = matmul_flops((n, H, H, 1), R, weights=False)
-    rollout = T * (pol["forward"] + mod["forward"]) + val["forward"]
-    policy_step = rollout + T * (pol["backward"] + mod["backward"]) + val["backward"]
-    v = matmul_flops((n, H, H, 1), B, first_dx=False)
-    return policy_step + rollout + v["forward"] + v["backward"]
-
-
-def step_transcendentals(n: int, m: int, H: int, M: int, B: int, T: int) -> dict:
-    """Elements that one policy_value_step passes through tanh and exp: two rollouts of T steps on M B
-    rows (the policy step's and the value step's), each step a policy (two tanh layers of H and a tanh
-    output of m) and a model (two swish layers of H: one exp each), then V(s_T) (two tanh layers); and
-    on the B rows of s0 the squash penalty's policy (its hidden layers) and the value loss's V."""
-    R = M * B
-    rollout_tanh = T * R * (2 * H + m) + R * 2 * H
-    return {"tanh": 2 * rollout_tanh + 2 * B * 2 * H, "exp": 2 * T * R * 2 * H}
-
-
-UFUNC_CALLS = 64
-"""Calls per timed repetition of a ufunc on one block (about 1 ms for NumPy's tanh)."""
-
-
-def ufunc_block() -> np.ndarray:
-    return np.random.default_rng(0).standard_normal(BLOCK_ELEMENTS)
-
-
-def ufunc_ns(tanh: Callable, exp: Callable, x, y, repeats: int, warmup: int) -> dict:
-    """{'tanh_ns', 'exp_ns'}: the median ns per element of tanh(x, out=y) and exp(x, out=y), x and y
-    one block (NumPy arrays or tensors), timed UFUNC_CALLS calls at a time."""
-    def ns(f: Callable) -> float:
-        t = timed(lambda: [f(x, out=y) for _ in range(UFUNC_CALLS)], repeats, warmup)
-        return t["median_s"] / (UFUNC_CALLS * BLOCK_ELEMENTS) * 1e9
-
-    return {"tanh_ns": ns(tanh), "exp_ns": ns(exp)}
-
-
-# --- the step's inputs -------------------------------------------------------------------------------
-
-
-def step_config(size: dict) -> Config:
-    H = size["H"]
-    return Config(M=size["M"], T=size["T"], batch_size=size["B"], model_hidden=(H, H), policy_hidden=(H, H),
-                  value_hidden=(H, H), policy_init_scale=1.0, value_init_scale=1.0)
-
-
-def step_inputs(size: dict, seed: int = 0) -> tuple[Params, Params, Params, np.ndarray, Config]:
-    """Networks as in a run, with visible actions and model outputs (last layers not shrunk)."""
-    n, m, B = size["n"], size["m"], size["B"]
-    cfg = step_config(size)
-    rng = np.random.default_rng(seed)
-    obs_scale = rng.uniform(0.5, 2.0, n)
-    policy = init_policy(rng, obs_scale, np.zeros(m), np.ones(m), cfg)
-    value = init_value(rng, obs_scale, cfg)
-    model = init_model(rng, n, m, cfg)
-    model["out_std"] = rng.uniform(0.05, 0.2, n + 1)  # steps of a few percent of the state scale
-    model["in_std"] = rng.uniform(0.5, 2.0, n + m)
-    s0 = rng.standard_normal((B, n))
-    return policy, value, model, s0, cfg
-
-
-def numpy_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg: Config) -> Callable[[], tuple]:
-    popt, vopt = adam_init(policy, trainable_keys(policy)), adam_init(value, trainable_keys(value))
-
-    def run() -> tuple[float, float, float]:
-        return policy_value_step(policy, value, model, popt, vopt, s0, cfg)[1]
-
-    return run
-
-
-# --- the same step in PyTorch ------------------------------------------------------------------------
-
-
-def torch_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg: Config):
-    """The policy and value step in PyTorch (float64, autograd, torch.optim.Adam), from the same params.
-
-    Returns (run, fresh): fresh() makes new leaf tensors and optimisers (untimed); run(state) does the
-    step and returns (J, mean sigma, value loss)."""
-    import torch
-    import torch.nn.functional as F
-
-    acts = {"tanh": torch.tanh, "swish": F.silu, "identity": lambda z: z}
-
-    def tensors(params: Params, grad: bool) -> dict:
-        out = {}
-        for k, v in params.items():
-            if v.dtype.kind in "US":
-                out[k] = str(v)
-            else:
-                t = torch.tensor(v, dtype=torch.float64)
-                out[k] = t.requires_grad_(grad and k in trainable_keys(params))
-        return out
-
-    def net(p: dict, x, pre_output: bool = False):
-        k = sum(1 for key in p if key[0] == "W" and key[1:].isdigit()) - 1
-        h = (x - p["in_mean"]) / p["in_std"]
-        for i in range(k):
-            h = acts[p["hidden_activation"]](h @ p[f"W{i}"] + p[f"b{i}"])
-        z = h @ p[f"W{k}"] + p[f"b{k}"]
-        return z if pre_output else p["out_mean"] + p["out_std"] * acts[p["output_activation"]](z)
-
-    def rollout(pol: dict, val: dict, mod: dict, s0t):
-        n, M = s0t.shape[1], mod["W0"].shape[0]
-        s = s0t.expand(M, *s0t.shape)
-        eta = torch.zeros(s.shape[:2], dtype=torch.float64)
-        for t in range(cfg.T):
-            a = net(pol, s)
-            y = net(mod, torch.cat([s, a], dim=-1))
-            s, r = s + y[..., :n], y[..., n]
-            eta = eta + cfg.gamma**t * r
-        eta = eta + cfg.gamma**cfg.T * net(val, s)[..., 0]
-        mu = eta.mean(dim=0)
-        sigma = torch.sqrt(((eta - mu) ** 2).mean(dim=0) + cfg.eps_sigma)
-        return mu + cfg.beta * sigma, sigma
-
-    s0t = torch.tensor(s0, dtype=torch.float64)
-    mod = tensors(model, grad=False)
-    betas = (cfg.adam_beta1, cfg.adam_beta2)
-
-    def fresh() -> tuple:
-        pol, val = tensors(policy, grad=True), tensors(value, grad=True)
-        val_fixed = {k: v.detach() if isinstance(v, torch.Tensor) else v for k, v in val.items()}
-        p_opt = torch.optim.Adam([pol[k] for k in trainable_keys(policy)], lr=cfg.policy_lr, betas=betas,
-                                 eps=cfg.adam_eps)
-        v_opt = torch.optim.Adam([val[k] for k in trainable_keys(value)], lr=cfg.value_lr, betas=betas,
-                                 eps=cfg.adam_eps)
-        return pol, val, val_fixed, p_opt, v_opt
-
-    def run(state: tuple) -> tuple[float, float, float]:
-        pol, val, val_fixed, p_opt, v_opt = state
-        ucb, sigma = rollout(pol, val_fixed, mod, s0t)  # V(s_T) enters J, but V is not trained here
-        J = ucb.mean()
-        penalty = cfg.squash_penalty * (net(pol, s0t, pre_output=True) ** 2).mean()  # Config.squash_penalty
-        p_opt.zero_grad()
-        (penalty - J).backward()  # ascend J - penalty
-        p_opt.step()
-        with torch.no_grad():
-            target = rollout(pol, val_fixed, mod, s0t)[0]
-        loss = ((net(val, s0t)[:, 0] - target) ** 2).mean()
-        v_opt.zero_grad()
-        loss.backward()
-        v_opt.step()
-        return J.item(), sigma.mean().item(), loss.item()
-
-    return run, fresh
-
-
-def torch_worker(task: str, arg, repeats: int, warmup: int, threads: int, keep_memory: bool = False) -> dict:
-    """Runs in the child process: the torch peak ('peak', n), ufuncs ('ufuncs', None) or step ('step', size
-    dict) timing."""
-    import torch
-
-    if keep_memory:
-        keep_freed_memory()
-    torch.set_num_threads(threads)
-    if task == "peak":
-        g = torch.Generator().manual_seed(0)
-        A = torch.randn(arg, arg, dtype=torch.float64, generator=g)
-        B = torch.randn(arg, arg, dtype=torch.float64, generator=g)
-        return {**timed(lambda: A @ B, repeats, warmup), "version": torch.__version__,
-                "threads": torch.get_num_threads()}
-    if task == "ufuncs":  # one thread, as NumPy's ufuncs
-        torch.set_num_threads(1)
-        x = torch.from_numpy(ufunc_block())
-        return ufunc_ns(torch.tanh, torch.exp, x, torch.empty_like(x), repeats, warmup)
-    run, fresh = torch_step(*step_inputs(arg))
-    J, _, loss = run(fresh())
-    for _ in range(warmup):
-        run(fresh())
-    gc.collect()
-    times = []
-    for _ in range(repeats):
-        state = fresh()  # new leaf tensors and optimisers, so every repetition does the same work
-        start = time.perf_counter()
-        run(state)
-        times.append(time.perf_counter() - start)
-    med = float(np.median(times))
-    return {"median_s": med, "min_s": min(times), "max_s": max(times), "spread": (max(times) - min(times)) / med,
-            "times_s": times, "J": J, "value_loss": loss}
-
-
-class TorchProcess:
-    """One spawned child process that imports torch and times there (see torch_worker)."""
-
-    def __init__(self, threads: int, keep_memory: bool = False):
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        self.threads, self.keep_memory = threads, keep_memory
-        self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
-
-    def run(self, task: str, arg, repeats: int, warmup: int) -> dict:
-        time.sleep(0.3)  # let this process's BLAS threads stop spinning
-        return self.pool.submit(torch_worker, task, arg, repeats, warmup, self.threads, self.keep_memory).result()
-
-    def close(self) -> None:
-        self.pool.shutdown()
+"""Largest relative difference of J and of the value loss at which NumPy and PyTorch agree."""
 
 
 # --- the parts ---------------------------------------------------------------------------------------
@@ -435,11 +209,6 @@ def run_concurrent(name: str, size: dict, args) -> dict:
     return res
 
 
-def model_flops(n: int, m: int, cfg: Config, steps: int, batch: int) -> int:
-    f = matmul_flops((n + m, *cfg.model_hidden, n + 1), cfg.M * batch, first_dx=False)
-    return steps * (f["forward"] + f["backward"])
-
-
 def run_model(D: int, args, peak: float | None) -> dict:
     n, m = 3, 1
     cfg = Config()
@@ -481,112 +250,6 @@ def run_env(env_id: str, args) -> dict:
     res["steps_per_s"] = steps / res["median_s"]
     env.close()
     return res
-
-
-# --- output ------------------------------------------------------------------------------------------
-
-
-def machine_info() -> dict:
-    info = {"python": platform.python_version(), "numpy": np.__version__, "cores": os.cpu_count(),
-            "cpu": platform.processor() or platform.machine(),
-            "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
-            "OPENBLAS_THREAD_TIMEOUT": os.environ.get("OPENBLAS_THREAD_TIMEOUT")}
-    try:
-        with open("/proc/cpuinfo") as f:
-            info["cpu"] = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    try:
-        from threadpoolctl import threadpool_info
-
-        info["blas"] = [{k: d.get(k) for k in ("internal_api", "num_threads", "architecture", "version")}
-                        for d in threadpool_info()]
-    except ImportError:  # without threadpoolctl: NumPy's build information (no thread count)
-        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
-        info["blas"] = [{"internal_api": blas.get("name"), "num_threads": None, "architecture": None,
-                         "version": blas.get("version")}]
-    return info
-
-
-def blas_threads(info: dict) -> int:
-    for lib in info.get("blas") or []:
-        if lib["internal_api"] in ("openblas", "mkl", "blis") and lib["num_threads"] is not None:
-            return int(lib["num_threads"])
-    return os.cpu_count() or 1
-
-
-def ms(x: float) -> str:
-    return f"{x * 1e3:.1f}"
-
-
-def print_table(results: dict) -> None:
-    mach = results["machine"]
-    print(f"\nmachine: {mach['cpu']}, {mach['cores']} cores; numpy {mach['numpy']}, blas {mach.get('blas')}, "
-          f"torch {mach.get('torch')} "
-          f"({mach.get('torch_threads')} threads); elementwise threads {mach['elementwise_threads']}, "
-          f"OPENBLAS_THREAD_TIMEOUT={mach['OPENBLAS_THREAD_TIMEOUT']}")
-    peak = results.get("peak")
-    if peak:
-        t = f", torch {peak['torch_gflops']:.1f}" if "torch_gflops" in peak else ""
-        print(f"peak: float64 {peak['size']} matmul {peak['gflops']:.1f} GFLOP/s{t} "
-              f"(median {ms(peak['median_s'])} ms, spread {peak['spread']:.0%})")
-    if results.get("step"):
-        print("\npolicy_value_step (model swish, policy tanh + tanh output, value tanh; 2 hidden layers of H)")
-        print("| size | numpy ms (spread) | GFLOP | GFLOP/s | % peak | torch ms (spread) | numpy/torch |")
-        print("|---|---|---|---|---|---|---|")
-        for r in results["step"]:
-            dims = f"n={r['n']} m={r['m']} H={r['H']} M={r['M']} B={r['B']} T={r['T']}"
-            frac = f"{r['frac_peak']:.0%}" if r["frac_peak"] else "-"
-            tor = f"{ms(r['torch']['median_s'])} ({r['torch']['spread']:.0%})" if r["torch"] else "-"
-            ratio = f"{r['ratio_numpy_torch']:.2f}" if r["ratio_numpy_torch"] else "-"
-            print(f"| {r['size']} {dims} | {ms(r['median_s'])} ({r['spread']:.0%}) | {r['flops'] / 1e9:.2f} | "
-                  f"{r['gflops']:.1f} | {frac} | {tor} | {ratio} |")
-    if results.get("ufuncs"):
-        print_ufuncs(results["ufuncs"], results["step"])
-    if results.get("model"):
-        print("\nmodel training, one epoch (fit_model, n=3 m=1, M=5, 128x128 swish, batch 256)")
-        print("| data | steps | ms (spread) | GFLOP | GFLOP/s | % peak |")
-        print("|---|---|---|---|---|---|")
-        for r in results["model"]:
-            frac = f"{r['frac_peak']:.0%}" if r["frac_peak"] else "-"
-            print(f"| {r['size']} | {r['steps']} | {ms(r['median_s'])} ({r['spread']:.0%}) | {r['flops'] / 1e9:.2f} | "
-                  f"{r['gflops']:.1f} | {frac} |")
-    if results.get("env"):
-        print("\nenvironment steps (random actions)")
-        print("| env | steps/s (spread) |")
-        print("|---|---|")
-        for r in results["env"]:
-            print(f"| {r['size']} | {r['steps_per_s']:.0f} ({r['spread']:.0%}) |")
-    if results.get("concurrent"):
-        print(f"\nindependent steps, one per thread, timed together (BLAS threads: {blas_threads(mach)})")
-        print("| size | copies | wall ms (spread) | ms per step |")
-        print("|---|---|---|---|")
-        for r in results["concurrent"]:
-            print(f"| {r['size']} | {r['copies']} | {ms(r['median_s'])} ({r['spread']:.0%}) | {ms(r['per_step_s'])} |")
-
-
-def ufunc_ms(step: dict, ns: dict) -> float:
-    """The time of a step's tanh and exp elements at the per-element times ns ({'tanh_ns', 'exp_ns'})."""
-    return (step["tanh_elements"] * ns["tanh_ns"] + step["exp_elements"] * ns["exp_ns"]) / 1e6
-
-
-def print_ufuncs(ufuncs: dict, steps: list[dict]) -> None:
-    lib = {"numpy": ufuncs["numpy"], **({"torch": ufuncs["torch"]} if ufuncs["torch"] else {})}
-    speeds = "; ".join(f"{k} tanh {v['tanh_ns']:.2f}, exp {v['exp_ns']:.2f}" for k, v in lib.items())
-    print(f"\nufuncs, ns per element (one thread, in place on {BLOCK_ELEMENTS} numbers): {speeds}")
-    if not steps:
-        return
-    print("\ntanh and exp in one step: elements, and their time at each library's one-thread speed")
-    print("| size | tanh elements | exp elements | numpy ms | torch ms | numpy - torch | step: numpy - torch |")
-    print("|---|---|---|---|---|---|---|")
-    for r in steps:
-        np_ms = ufunc_ms(r, lib["numpy"])
-        t_ms = ufunc_ms(r, lib["torch"]) if "torch" in lib else None
-        diff = f"{np_ms - t_ms:.1f}" if t_ms is not None else "-"
-        step_diff = ms(r["median_s"] - r["torch"]["median_s"]) if r["torch"] else "-"
-        t_str = f"{t_ms:.1f}" if t_ms is not None else "-"
-        print(f"| {r['size']} | {r['tanh_elements']:,} | {r['exp_elements']:,} | {np_ms:.1f} | {t_str} | {diff} | "
-              f"{step_diff} |")
 
 
 def main(args: argparse.Namespace) -> dict:

@@ -1,9 +1,10 @@
 """An independent PyTorch implementation of DOVE's oracle contract, checked against `dove_ref.oracle`.
 
-Written from the "Use as an oracle" section of the README only: float64 tensors,
-autograd for every gradient, `torch.optim.Adam` for the optimiser step. It uses none of dove_ref's
-mathematics; `dove_ref.oracle` only makes the cases (`random_case`), the reference outputs
-(`evaluate`) and measures the errors (`discrepancies`, `compare`).
+Written from the "Use as an oracle" section of the README only: float64 tensors, autograd for every
+gradient, `torch.optim.Adam` for the optimiser step; the networks and the rollout are `torch_dove`'s,
+which the benchmark's PyTorch step uses too. It uses none of dove_ref's mathematics; `dove_ref.oracle`
+only makes the cases (`random_case`), the reference outputs (`evaluate`) and measures the errors
+(`discrepancies`, `compare`).
 
     python examples/torch_oracle.py          # prints the largest relative error per key and case
 
@@ -14,10 +15,11 @@ dtype). Needs `pip install torch`; torch is not a dependency of dove-ref.
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
+from torch_dove import Net, ucb_rollout
 
 from dove_ref import oracle
 
@@ -34,80 +36,32 @@ CASES: list[dict] = [
 ]
 """Random cases of different sizes, depths and activations (M = 1 and M > 1, T = 1 and T > 1)."""
 
-ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
-    "tanh": torch.tanh,
-    "swish": lambda z: z * torch.sigmoid(z),
-    "softplus": lambda z: torch.logaddexp(torch.zeros_like(z), z),  # not F.softplus: it has a threshold
-    "relu": torch.relu,
-    "identity": lambda z: z,
-}
-
-
-class Net:
-    """One network of a case: weights W_i (d_i, d_{i+1}) or (M, d_i, d_{i+1}), applied as h @ W + b."""
-
-    def __init__(self, case: Mapping[str, np.ndarray], name: str):
-        def tensor(key: str) -> torch.Tensor:
-            return torch.tensor(case[f"{name}/{key}"], dtype=torch.float64)
-
-        layers = sum(1 for key in case if key.startswith(f"{name}/W"))
-        self.keys = [f"{p}{i}" for i in range(layers) for p in "Wb"]
-        self.params = {key: tensor(key).requires_grad_() for key in self.keys}
-        self.in_mean, self.in_std = tensor("in_mean"), tensor("in_std")
-        self.out_mean, self.out_std = tensor("out_mean"), tensor("out_std")
-        self.f = ACTIVATIONS[str(case[f"{name}/hidden_activation"])]
-        self.g_out = ACTIVATIONS[str(case[f"{name}/output_activation"])]
-        self.layers = layers
-
-    def pre_output(self, x: torch.Tensor) -> torch.Tensor:
-        """z_k: the last layer's pre-activation."""
-        h = (x - self.in_mean) / self.in_std
-        for i in range(self.layers - 1):
-            h = self.f(h @ self.params[f"W{i}"] + self.params[f"b{i}"])
-        k = self.layers - 1
-        return h @ self.params[f"W{k}"] + self.params[f"b{k}"]
-
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        return self.out_mean + self.out_std * self.g_out(self.pre_output(x))
-
 
 def torch_evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Every output key of the contract, computed with torch autograd in float64."""
-    policy, model, value = Net(case, "policy"), Net(case, "model"), Net(case, "value")
+    policy, model, value = (Net.from_case(case, name) for name in ("policy", "model", "value"))
     s0 = torch.tensor(case["s0"], dtype=torch.float64, requires_grad=True)
-    T, gamma = int(case["T"]), float(case["gamma"])
-    beta, eps_sigma = float(case["beta"]), float(case["eps_sigma"])
-    M, n = case["model/W0"].shape[0], s0.shape[1]
     out: dict[str, torch.Tensor] = {}
 
     # rollout, eqs. (2)-(5): every member starts at s0
-    s = s0.expand(M, *s0.shape)
-    eta = torch.zeros(s.shape[:2], dtype=torch.float64)
-    for t in range(T):
-        a = policy(s)
-        y = model(torch.cat([s, a], dim=-1))
-        s, r = s + y[..., :n], y[..., n]
-        eta = eta + gamma**t * r
-    eta = eta + gamma**T * value(s)[..., 0]
-    mu = eta.mean(dim=0)
-    sigma = torch.sqrt(((eta - mu) ** 2).mean(dim=0) + eps_sigma)
-    ucb = mu + beta * sigma
-    J = ucb.mean()
-    out.update(eta=eta, mu=mu, sigma=sigma, ucb=ucb, J=J)
-    grads = torch.autograd.grad(J, [*policy.params.values(), s0])
+    out.update(ucb_rollout(policy, model, value, s0, T=int(case["T"]), gamma=float(case["gamma"]),
+                           beta=float(case["beta"]), eps_sigma=float(case["eps_sigma"])))
+    ucb = out["ucb"]
+    J = out["J"] = ucb.mean()
+    grads = torch.autograd.grad(J, [*policy.parameters(), s0])
     out.update({f"dJ/policy/{key}": g for key, g in zip(policy.keys, grads)})
     out["dJ/s0"] = grads[-1]
 
     # the squash penalty on the policy's pre-tanh output at s0 (ours, not the paper's)
     P = float(case["squash_penalty"]) * (policy.pre_output(s0.detach()) ** 2).mean()
     out["P"] = P
-    grads = torch.autograd.grad(P, list(policy.params.values()))
+    grads = torch.autograd.grad(P, policy.parameters())
     out.update({f"dP/policy/{key}": g for key, g in zip(policy.keys, grads)})
 
     # value loss, eq. (6): the target ucb held fixed
     L_value = ((value(s0)[:, 0] - ucb.detach()) ** 2).mean()
     out["L_value"] = L_value
-    grads = torch.autograd.grad(L_value, list(value.params.values()))
+    grads = torch.autograd.grad(L_value, value.parameters())
     out.update({f"dL_value/value/{key}": g for key, g in zip(value.keys, grads)})
 
     # model loss, eq. (1): per-member batches, residual normalised by out_std
@@ -116,7 +70,7 @@ def torch_evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     e = (model(torch.cat([bs, ba], dim=-1)) - tau) / model.out_std
     L_model = (e**2).sum() / (e.shape[0] * e.shape[1])
     out["L_model"] = L_model
-    grads = torch.autograd.grad(L_model, list(model.params.values()))
+    grads = torch.autograd.grad(L_model, model.parameters())
     out.update({f"dL_model/model/{key}": g for key, g in zip(model.keys, grads)})
 
     # one Adam step, with torch's own optimiser in the state the case describes

@@ -24,6 +24,11 @@ def load_benchmark():
     return load_example("benchmark")
 
 
+def load_work():
+    """benchmark_work: the sizes, inputs and counts of what the benchmark times."""
+    return load_example("benchmark_work")
+
+
 def check_timing(obj: dict, named: bool = True) -> None:
     keys = TIMING_KEYS if named else TIMING_KEYS - {"size"}
     assert keys <= set(obj), sorted(keys - set(obj))
@@ -69,6 +74,17 @@ def test_smoke_run_writes_the_documented_json(tmp_path, capsys):
     assert "| size |" in printed and "numpy/torch" in printed and "tanh and exp in one step" in printed
 
 
+def test_help_describes_every_flag(capsys):
+    bench = load_benchmark()
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--help"])
+    printed = " ".join(capsys.readouterr().out.split())  # argparse wraps the help lines
+    for flag in ("--sizes", "--repeats", "--warmup", "--json", "--no-torch", "--threads", "--elementwise-threads",
+                 "--parts", "--keep-memory", "--no-keep-memory", "--smoke"):
+        assert flag in printed
+    assert f"OPENBLAS_THREAD_TIMEOUT={bench.THREAD_TIMEOUT}" in printed and "numbers mean nothing" in printed
+
+
 def test_concurrent_part_times_one_copy_of_the_step_per_core(tmp_path, capsys):
     data = run_smoke(tmp_path, "--no-torch", "--parts", "step", "concurrent")
     (obj,) = data["concurrent"]
@@ -98,7 +114,7 @@ def test_smoke_run_with_torch_agrees_and_gives_the_ratio(tmp_path):
 @pytest.mark.parametrize("size", ["tiny", "pendulum"])
 def test_tanh_and_exp_counts_are_the_elements_one_step_passes_through_them(size, monkeypatch):
     """step_transcendentals against np.tanh and np.exp counted as the step calls them."""
-    bench = load_benchmark()
+    bench = load_work()
     dims = {**bench.SMOKE_STEP_SIZES, **bench.STEP_SIZES}[size]
     counted = {"tanh": 0, "exp": 0}
 
@@ -119,7 +135,7 @@ def test_tanh_and_exp_counts_are_the_elements_one_step_passes_through_them(size,
 
 
 def test_flop_count_of_one_layer():
-    bench = load_benchmark()
+    bench = load_work()
     f = bench.matmul_flops((3, 5), rows=7)
     assert f == {"forward": 2 * 7 * 3 * 5, "backward": 2 * 2 * 7 * 3 * 5}
     assert bench.matmul_flops((3, 5), rows=7, weights=False)["backward"] == 2 * 7 * 3 * 5

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 import warnings
@@ -16,6 +15,7 @@ from hypothesis import strategies as st
 from dove_ref import oracle
 from dove_ref.mlp import ACTIVATIONS, forward, n_layers, trainable_keys
 from dove_ref.rollout import ucb_rollout
+from tests.builders import load_example
 from tests.gradcheck import assert_grad_close, numerical_param_vjp
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -396,10 +396,7 @@ def test_torch_implementation_agrees(capsys):
         import torch  # noqa: F401
     except ImportError as err:
         pytest.skip(f"torch is not installed: examples/torch_oracle.py needs it (pip install torch) ({err})")
-    spec = importlib.util.spec_from_file_location("torch_oracle", ROOT / "examples" / "torch_oracle.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    status = module.main([])
+    status = load_example("torch_oracle").main([])
     printed = capsys.readouterr().out
     assert status == 0, printed
     assert "OK: every key" in printed and "dJ/policy/W0" in printed
