@@ -43,6 +43,22 @@ def ms(x: float) -> str:
     return f"{x * 1e3:.1f}"
 
 
+def markdown(title: str, header: list[str], rows: list[list[str]]) -> None:
+    """Prints `title` and a Markdown table of `rows` under `header`."""
+    print(f"\n{title}")
+    for cells in [header, ["---"] * len(header), *rows]:
+        print("| " + " | ".join(cells) + " |")
+
+
+def timing(r: dict) -> str:
+    """'median ms (spread)' of a timed object."""
+    return f"{ms(r['median_s'])} ({r['spread']:.0%})"
+
+
+def percent(frac: float | None) -> str:
+    return f"{frac:.0%}" if frac else "-"
+
+
 def print_table(results: dict) -> None:
     mach = results["machine"]
     print(f"\nmachine: {mach['cpu']}, {mach['cores']} cores; numpy {mach['numpy']}, blas {mach.get('blas')}, "
@@ -55,38 +71,26 @@ def print_table(results: dict) -> None:
         print(f"peak: float64 {peak['size']} matmul {peak['gflops']:.1f} GFLOP/s{t} "
               f"(median {ms(peak['median_s'])} ms, spread {peak['spread']:.0%})")
     if results.get("step"):
-        print("\npolicy_value_step (model swish, policy tanh + tanh output, value tanh; 2 hidden layers of H)")
-        print("| size | numpy ms (spread) | GFLOP | GFLOP/s | % peak | torch ms (spread) | numpy/torch |")
-        print("|---|---|---|---|---|---|---|")
-        for r in results["step"]:
-            dims = f"n={r['n']} m={r['m']} H={r['H']} M={r['M']} B={r['B']} T={r['T']}"
-            frac = f"{r['frac_peak']:.0%}" if r["frac_peak"] else "-"
-            tor = f"{ms(r['torch']['median_s'])} ({r['torch']['spread']:.0%})" if r["torch"] else "-"
-            ratio = f"{r['ratio_numpy_torch']:.2f}" if r["ratio_numpy_torch"] else "-"
-            print(f"| {r['size']} {dims} | {ms(r['median_s'])} ({r['spread']:.0%}) | {r['flops'] / 1e9:.2f} | "
-                  f"{r['gflops']:.1f} | {frac} | {tor} | {ratio} |")
+        markdown("policy_value_step (model swish, policy tanh + tanh output, value tanh; 2 hidden layers of H)",
+                 ["size", "numpy ms (spread)", "GFLOP", "GFLOP/s", "% peak", "torch ms (spread)", "numpy/torch"],
+                 [[f"{r['size']} n={r['n']} m={r['m']} H={r['H']} M={r['M']} B={r['B']} T={r['T']}", timing(r),
+                   f"{r['flops'] / 1e9:.2f}", f"{r['gflops']:.1f}", percent(r["frac_peak"]),
+                   timing(r["torch"]) if r["torch"] else "-",
+                   f"{r['ratio_numpy_torch']:.2f}" if r["ratio_numpy_torch"] else "-"] for r in results["step"]])
     if results.get("ufuncs"):
         print_ufuncs(results["ufuncs"], results["step"])
     if results.get("model"):
-        print("\nmodel training, one epoch (fit_model, n=3 m=1, M=5, 128x128 swish, batch 256)")
-        print("| data | steps | ms (spread) | GFLOP | GFLOP/s | % peak |")
-        print("|---|---|---|---|---|---|")
-        for r in results["model"]:
-            frac = f"{r['frac_peak']:.0%}" if r["frac_peak"] else "-"
-            print(f"| {r['size']} | {r['steps']} | {ms(r['median_s'])} ({r['spread']:.0%}) | {r['flops'] / 1e9:.2f} | "
-                  f"{r['gflops']:.1f} | {frac} |")
+        markdown("model training, one epoch (fit_model, n=3 m=1, M=5, 128x128 swish, batch 256)",
+                 ["data", "steps", "ms (spread)", "GFLOP", "GFLOP/s", "% peak"],
+                 [[r["size"], str(r["steps"]), timing(r), f"{r['flops'] / 1e9:.2f}", f"{r['gflops']:.1f}",
+                   percent(r["frac_peak"])] for r in results["model"]])
     if results.get("env"):
-        print("\nenvironment steps (random actions)")
-        print("| env | steps/s (spread) |")
-        print("|---|---|")
-        for r in results["env"]:
-            print(f"| {r['size']} | {r['steps_per_s']:.0f} ({r['spread']:.0%}) |")
+        markdown("environment steps (random actions)", ["env", "steps/s (spread)"],
+                 [[r["size"], f"{r['steps_per_s']:.0f} ({r['spread']:.0%})"] for r in results["env"]])
     if results.get("concurrent"):
-        print(f"\nindependent steps, one per thread, timed together (BLAS threads: {blas_threads(mach)})")
-        print("| size | copies | wall ms (spread) | ms per step |")
-        print("|---|---|---|---|")
-        for r in results["concurrent"]:
-            print(f"| {r['size']} | {r['copies']} | {ms(r['median_s'])} ({r['spread']:.0%}) | {ms(r['per_step_s'])} |")
+        markdown(f"independent steps, one per thread, timed together (BLAS threads: {blas_threads(mach)})",
+                 ["size", "copies", "wall ms (spread)", "ms per step"],
+                 [[r["size"], str(r["copies"]), timing(r), ms(r["per_step_s"])] for r in results["concurrent"]])
 
 
 def ufunc_ms(step: dict, ns: dict) -> float:
@@ -100,14 +104,13 @@ def print_ufuncs(ufuncs: dict, steps: list[dict]) -> None:
     print(f"\nufuncs, ns per element (one thread, in place on {BLOCK_ELEMENTS} numbers): {speeds}")
     if not steps:
         return
-    print("\ntanh and exp in one step: elements, and their time at each library's one-thread speed")
-    print("| size | tanh elements | exp elements | numpy ms | torch ms | numpy - torch | step: numpy - torch |")
-    print("|---|---|---|---|---|---|---|")
+    rows = []
     for r in steps:
         np_ms = ufunc_ms(r, lib["numpy"])
         t_ms = ufunc_ms(r, lib["torch"]) if "torch" in lib else None
-        diff = f"{np_ms - t_ms:.1f}" if t_ms is not None else "-"
-        step_diff = ms(r["median_s"] - r["torch"]["median_s"]) if r["torch"] else "-"
-        t_str = f"{t_ms:.1f}" if t_ms is not None else "-"
-        print(f"| {r['size']} | {r['tanh_elements']:,} | {r['exp_elements']:,} | {np_ms:.1f} | {t_str} | {diff} | "
-              f"{step_diff} |")
+        rows.append([r["size"], f"{r['tanh_elements']:,}", f"{r['exp_elements']:,}", f"{np_ms:.1f}",
+                     f"{t_ms:.1f}" if t_ms is not None else "-", f"{np_ms - t_ms:.1f}" if t_ms is not None else "-",
+                     ms(r["median_s"] - r["torch"]["median_s"]) if r["torch"] else "-"])
+    markdown("tanh and exp in one step: elements, and their time at each library's one-thread speed",
+             ["size", "tanh elements", "exp elements", "numpy ms", "torch ms", "numpy - torch", "step: numpy - torch"],
+             rows)
