@@ -114,8 +114,8 @@ def test_smoke_run_with_torch_agrees_and_gives_the_ratio(tmp_path):
 @pytest.mark.parametrize("size", ["tiny", "pendulum"])
 def test_tanh_and_exp_counts_are_the_elements_one_step_passes_through_them(size, monkeypatch):
     """step_transcendentals against np.tanh and np.exp counted as the step calls them."""
-    bench = load_work()
-    dims = {**bench.SMOKE_STEP_SIZES, **bench.STEP_SIZES}[size]
+    work = load_work()
+    dims = {**work.SMOKE_STEP_SIZES, **work.STEP_SIZES}[size]
     counted = {"tanh": 0, "exp": 0}
 
     def counting(name):
@@ -127,18 +127,18 @@ def test_tanh_and_exp_counts_are_the_elements_one_step_passes_through_them(size,
 
         return call
 
-    run = bench.numpy_step(*bench.step_inputs(dims))
+    run = work.numpy_step(*work.step_inputs(dims))
     for name in counted:
         monkeypatch.setattr(np, name, counting(name))
     run()
-    assert bench.step_transcendentals(**dims) == counted
+    assert work.step_transcendentals(**dims) == counted
 
 
 def test_flop_count_of_one_layer():
-    bench = load_work()
-    f = bench.matmul_flops((3, 5), rows=7)
+    work = load_work()
+    f = work.matmul_flops((3, 5), rows=7)
     assert f == {"forward": 2 * 7 * 3 * 5, "backward": 2 * 2 * 7 * 3 * 5}
-    assert bench.matmul_flops((3, 5), rows=7, weights=False)["backward"] == 2 * 7 * 3 * 5
+    assert work.matmul_flops((3, 5), rows=7, weights=False)["backward"] == 2 * 7 * 3 * 5
 
 
 # --- the fast path is bit-for-bit the definitions ------------------------------------------------------
