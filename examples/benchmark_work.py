@@ -1,5 +1,5 @@
-"""What the benchmark times, without the timing's plumbing: its sizes, its inputs, the FLOPs and
-ufunc elements it counts, and `timed`. Used by `benchmark.py` and by its PyTorch child
+"""What the benchmark times and counts: its sizes, the step's inputs, the FLOPs and ufunc elements of
+one step, and the timer `timed`. Used by `benchmark.py` and by its PyTorch child
 (`benchmark_torch.py`); see `benchmark.py`'s docstring for what is measured and how.
 
 Imports NumPy: `benchmark.py` sets the BLAS thread count before it imports this module.
