@@ -58,7 +58,7 @@ class Config:
     """Ours, not the paper's: the perturbation's std per dimension is at most perturb_cap * observation
     scale (memory.py). inf (default): no cap. On the car, once memory spans the valley, perturb_scale 4
     gives a std wider than the Box and 90% of the initial conditions lie on its bounds; capped at 0.25,
-    fewer seeds reach the goal and more of those that do stay (README, "Initial conditions ...")."""
+    fewer seeds reach the goal and more of those that do stay (examples/probes.md, "Initial conditions ...")."""
     unperturbed_fraction: float = 0.0
     """Ours, not the paper's: this fraction of each batch of initial conditions (rounded to rows) are
     states of memory themselves, the rest perturbed as above; 0 (default): all perturbed (Algorithm 1)."""
@@ -110,7 +110,7 @@ class Config:
     """Ours, not the paper's: value steps (eq. 6) per policy step, each against the UCB targets recomputed
     under the V that the previous one left; 1 (default): one, as Algorithm 1. On the car, with 5, V's
     explained variance had medians of 0.67-0.75 per seed (with 1: -0.26 to 0.34) and every seed found
-    the goal (README, "More value steps")."""
+    the goal (examples/probes.md, "More value steps")."""
     value_init_scale: float = 1e-2
     """Scale of the value's last-layer weights at init (V starts near 0)."""
     value_std_floor: float = 1.0

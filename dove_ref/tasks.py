@@ -39,16 +39,16 @@ TASKS: dict[str, Task] = {
     "sparse_mountain_car": Task(
         name="sparse_mountain_car",
         env_id="dove_envs/SparseMountainCar-v0",
-        # Ours, from the probes in the README (10 episodes each): a reward prior 10x the goal's reward, wider
-        # initial conditions and a longer horizon, so that optimism reaches past what 10 steps of the car
-        # can change; V learning 10x faster, so the first episodes' inflated V(s) fades sooner; and V with
-        # one tanh layer of 128, since the second of the pendulum's two layers saturated in the first
-        # episode and left V flat (explained variance 0; README, "A flat value function"); a quarter of the
-        # policy iterations per episode with twice the optimism: at B = 100, beta = 2 four of the five seeds
-        # lost the goal after finding it (README, "Fewer iterations per episode"); and five value steps per
-        # policy step: with one, V's explained variance had medians of -0.26 to 0.34 per seed and one seed
-        # never found the goal; with five, 0.67-0.75, and every seed found it by episode 7 and kept it to
-        # episode 12. Continued past K, every seed stops on the divergence check (README, the car's first table).
+        # Ours, from the probes in examples/probes.md (10 episodes each): a reward prior 10x the goal's reward,
+        # wider initial conditions and a longer horizon, so that optimism reaches past what 10 steps of the car can
+        # change; V learning 10x faster, so the first episodes' inflated V(s) fades sooner; and V with one tanh
+        # layer of 128, since the second of the pendulum's two layers saturated in the first episode and left V flat
+        # (explained variance 0; examples/probes.md, "A flat value function"); a quarter of the policy iterations
+        # per episode with twice the optimism: at B = 100, beta = 2 four of the five seeds lost the goal after
+        # finding it (examples/probes.md, "Fewer iterations per episode"); and five value steps per policy step:
+        # with one, V's explained variance had medians of -0.26 to 0.34 per seed and one seed never found the goal;
+        # with five, 0.67-0.75, and every seed found it by episode 7 and kept it to episode 12. Continued past K,
+        # every seed stops on the divergence check (README, the car's first table).
         config=Config(K=12, B=25, T=25, beta=4.0, reward_std_floor=10.0, perturb_scale=4.0, value_lr=3e-2,
                       value_hidden=(128,), value_steps=5),
         plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
@@ -59,7 +59,7 @@ TASKS: dict[str, Task] = {
         env_id="dove_envs/Hopper-v0",
         # Ours. beta 1, not the default 2: at beta 2 V's targets feed on V's own spread over the particles
         # (value.value_loop_gain near 1) and two of five seeds stop on the divergence bound before episode
-        # 30; at beta 1 none does (README, "Hopper").
+        # 30; at beta 1 none does (README, "Pymunk hopper").
         config=Config(K=30, T=15, B=100, batch_size=256, beta=1.0, model_hidden=(200, 200),
                       policy_hidden=(200, 200), value_hidden=(200, 200), model_steps=500),
         info_keys=("x_velocity", "healthy"),
