@@ -39,6 +39,11 @@ from dove_ref.networks import init_model, init_policy, init_value, squash_penalt
 from dove_ref.rollout import StateBox, ucb_returns, ucb_rollout, ucb_rollout_backward
 from dove_ref.value import explained_variance, rescale_value_output, value_loop_gain, value_loss
 
+FIXED_AT_INIT = ("seed", "M", "model_hidden", "model_activation", "policy_hidden", "policy_activation",
+                 "policy_init_scale", "value_hidden", "value_activation", "value_init_scale")
+"""The Config fields that `DOVE.__init__` builds the networks and RNG streams from, and that a replaced
+Config must keep (any other field is read where it is used)."""
+
 Progress = Callable[[str, int, int], None]
 """on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
 
@@ -103,13 +108,48 @@ class DOVE:
         self.value_opt = adam_init(self.value, trainable_keys(self.value))
         self.memory = Memory.empty(n, m)
         self.episode = 0
-        # floors in data units (see Config.input_std_floor, target_std_floor, perturb_floor)
-        self.input_floor = cfg.input_std_floor * np.concatenate([self.obs_scale, half_range])
-        self.target_floor = np.append(cfg.target_std_floor * self.obs_scale, cfg.reward_std_floor)
-        self.start_floor = cfg.perturb_floor * self.obs_scale
+        self.action_half_range = half_range
         self.project_states = project_states
         self.obs_low, self.obs_high = observation_bounds(observation_space)
-        self.state_box = (self.obs_low, self.obs_high) if cfg.clip_rollout_states else None
+
+    @property
+    def config(self) -> Config:
+        """The Config. Another may replace it between episodes (a run continued with other settings), but
+        not in the fields that built the networks and the RNG streams (FIXED_AT_INIT): ValueError."""
+        return self._config
+
+    @config.setter
+    def config(self, cfg: Config) -> None:
+        if not isinstance(cfg, Config):
+            raise ValueError(f"DOVE.config: expected a Config, got {type(cfg).__name__}")
+        old = getattr(self, "_config", None)
+        changed = [] if old is None else [f for f in FIXED_AT_INIT if getattr(cfg, f) != getattr(old, f)]
+        if changed:
+            raise ValueError(f"DOVE.config: {', '.join(changed)} built the agent's networks and RNG streams and "
+                             f"cannot change: expected {[getattr(old, f) for f in changed]}, got "
+                             f"{[getattr(cfg, f) for f in changed]} (start a new agent instead)")
+        self._config = cfg
+
+    # Read from the current Config whenever used, so that a replaced Config takes effect in all of them.
+    @property
+    def input_floor(self) -> np.ndarray:
+        """The model's input normalisation floor in data units (Config.input_std_floor), (n + m,)."""
+        return self.config.input_std_floor * np.concatenate([self.obs_scale, self.action_half_range])
+
+    @property
+    def target_floor(self) -> np.ndarray:
+        """The model's target floor in data units (Config.target_std_floor, reward_std_floor), (n + 1,)."""
+        return np.append(self.config.target_std_floor * self.obs_scale, self.config.reward_std_floor)
+
+    @property
+    def start_floor(self) -> np.ndarray:
+        """The initial conditions' perturbation floor in data units (Config.perturb_floor), (n,)."""
+        return self.config.perturb_floor * self.obs_scale
+
+    @property
+    def state_box(self) -> StateBox | None:
+        """The box that rollouts clip predicted states to, or None (Config.clip_rollout_states)."""
+        return (self.obs_low, self.obs_high) if self.config.clip_rollout_states else None
 
     def act(self, obs: object) -> np.ndarray:
         """The deterministic action pi(obs): obs (n,) -> (m,), or (B, n) -> (B, m), float64."""

@@ -383,3 +383,24 @@ def test_clip_rollout_states_clips_the_agents_rollouts_to_the_observation_box():
     np.testing.assert_array_equal(high, env.observation_space.high.astype(np.float64))
     records = clipped.train(env, 1)
     assert np.isfinite(records[0]["J"]) and np.isfinite(records[0]["value_loss"])
+
+
+def test_a_replaced_config_takes_effect_everywhere_and_may_not_change_what_built_the_agent():
+    """A run continued with other settings (`agent.config = dataclasses.replace(...)`): every setting the
+    agent derives from its Config follows the new one (a box computed once at init would be kept stale),
+    and a field that built the networks or the RNG streams cannot change."""
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, TINY)
+    agent.config = dataclasses.replace(TINY, clip_rollout_states=True, reward_std_floor=7.0, perturb_floor=0.5,
+                                       input_std_floor=0.3, target_std_floor=0.2)
+    low, high = agent.rollout_kwargs["state_box"]
+    np.testing.assert_array_equal(low, env.observation_space.low.astype(np.float64))
+    fresh = DOVE(env.observation_space, env.action_space, agent.config)
+    for name in ("input_floor", "target_floor", "start_floor"):
+        np.testing.assert_array_equal(getattr(agent, name), getattr(fresh, name), err_msg=name)
+    assert agent.target_floor[-1] == 7.0
+    for field, value in (("M", TINY.M + 1), ("seed", TINY.seed + 1), ("value_hidden", (3,))):
+        with pytest.raises(ValueError, match=rf"^DOVE.config: {field} built the agent's networks"):
+            agent.config = dataclasses.replace(TINY, **{field: value})
+    with pytest.raises(ValueError, match=r"expected a Config, got dict"):
+        agent.config = TINY.to_dict()
