@@ -395,6 +395,7 @@ def test_a_replaced_config_takes_effect_everywhere_and_may_not_change_what_built
                                        input_std_floor=0.3, target_std_floor=0.2)
     low, high = agent.rollout_kwargs["state_box"]
     np.testing.assert_array_equal(low, env.observation_space.low.astype(np.float64))
+    np.testing.assert_array_equal(high, env.observation_space.high.astype(np.float64))
     fresh = DOVE(env.observation_space, env.action_space, agent.config)
     for name in ("input_floor", "target_floor", "start_floor"):
         np.testing.assert_array_equal(getattr(agent, name), getattr(fresh, name), err_msg=name)
