@@ -14,6 +14,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from dove_ref.checks import check_number
+
 
 class AdamState(NamedTuple):
     """First and second moments per parameter key, and the number of steps taken."""
@@ -43,6 +45,14 @@ def adam_step(
     eps: float = 1e-8,
 ) -> tuple[dict[str, np.ndarray], AdamState]:
     """One Adam step that descends `grads`. Returns new params and state; the inputs are not changed."""
+    check_number(lr, "adam lr", 0.0, np.inf, open_low=True, open_high=True)
+    check_number(beta1, "adam beta1", 0.0, 1.0, open_high=True)
+    check_number(beta2, "adam beta2", 0.0, 1.0, open_high=True)
+    check_number(eps, "adam eps", 0.0, np.inf, open_low=True, open_high=True)
+    for k, g in grads.items():  # a broadcasting gradient would silently reshape its parameter
+        if k not in state.m or g.shape != params[k].shape:
+            raise ValueError(f"adam_step: gradient {k!r} of shape {getattr(g, 'shape', None)} does not match a "
+                             f"trainable parameter (shape {getattr(params.get(k), 'shape', None)})")
     t = state.step + 1
     new_params = dict(params)
     m, v = dict(state.m), dict(state.v)

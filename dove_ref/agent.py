@@ -27,7 +27,9 @@ from dove_ref.checks import (
     as_f64,
     box_space,
     check_bounded,
+    check_int,
     check_loss,
+    check_same_box,
     observation_bounds,
     observation_scale,
 )
@@ -75,6 +77,7 @@ def policy_value_step(
     losses = []
     for _ in range(cfg.value_steps):
         target = ucb_returns(policy, model, value, s0, **kw).ucb
+        check_loss(float(target.sum()), "UCB value target (eq. 5)", "in a value step")
         loss, v_grads = value_loss(value, s0, target)
         losses.append(check_loss(loss, "value loss (eq. 6)", "in a value step"))
         value, value_opt = adam_step(value, v_grads, value_opt, lr=cfg.value_lr, **adam)
@@ -92,6 +95,8 @@ class DOVE:
         observations (e.g. the pendulum's unit circle, `dove_envs.sparse_pendulum.project_observation`);
         without it they are clipped to the observation Box where it is bounded."""
         self.config = cfg = Config() if config is None else config
+        if project_states is not None and not callable(project_states):
+            raise ValueError(f"project_states: expected None or a function of s0, got {project_states!r}")
         self.observation_space = box_space(observation_space, "observation_space")
         self.action_space = box_space(action_space, "action_space")
         self.obs_scale = observation_scale(observation_space)
@@ -227,6 +232,8 @@ class DOVE:
     def improve(self, on_progress: Progress | None = None) -> dict[str, float]:
         """B iterations of one policy step and one value step, eq. (6)."""
         cfg = self.config
+        if len(self.memory) == 0:
+            raise ValueError("improve: memory is empty; collect an episode first")
         stats = np.empty((cfg.B, 3))
         reward_scale = max(float(np.abs(self.memory.r).max()), cfg.reward_std_floor)
         bound = cfg.divergence_factor * reward_scale / (1.0 - cfg.gamma)  # Config.divergence_factor
@@ -234,8 +241,10 @@ class DOVE:
             s0 = self.initial_states()
             if b == 0:  # V's output scale follows its targets (see value.rescale_value_output)
                 target = ucb_returns(self.policy, self.model, self.value, s0, **self.rollout_kwargs).ucb
-                std = max(float(target.std()), cfg.value_std_floor)
-                self.value = rescale_value_output(self.value, float(target.mean()), std)
+                where = f"before episode {self.episode + 1}'s first policy step"
+                mean = check_loss(float(target.mean()), "the mean UCB target (eq. 5)", where)
+                std = check_loss(max(float(target.std()), cfg.value_std_floor), "the UCB targets' std", where)
+                self.value = rescale_value_output(self.value, mean, std)
             (self.policy, self.value, self.policy_opt, self.value_opt), stats[b] = policy_value_step(
                 self.policy, self.value, self.model, self.policy_opt, self.value_opt, s0, cfg, self.state_box
             )
@@ -274,9 +283,13 @@ class DOVE:
         that batch, value.value_loop_gain: above 1, V's own spread inflates its targets) and seconds;
         `on_episode(record)` is called after each.
         """
-        self._check_env(env)
+        for name in ("observation_space", "action_space"):
+            check_same_box(getattr(env, name), getattr(self, name), f"env {name}")
+        episodes = self.config.K if episodes is None else check_int(episodes, "train episodes", 0)
+        if isinstance(info_keys, str) or not all(isinstance(key, str) for key in info_keys):
+            raise ValueError(f"train: expected info_keys to be a tuple of str, got {info_keys!r}")
         records = []
-        for _ in range(self.config.K if episodes is None else episodes):
+        for _ in range(episodes):
             start = time.perf_counter()
             record = {"episode": self.episode + 1, **self.collect(env, on_progress, info_keys)}
             if on_progress is not None:
@@ -289,12 +302,6 @@ class DOVE:
             if on_episode is not None:
                 on_episode(record)
         return records
-
-    def _check_env(self, env) -> None:
-        for name, ours in (("observation_space", self.observation_space), ("action_space", self.action_space)):
-            theirs = box_space(getattr(env, name), name)
-            if theirs.shape != ours.shape:
-                raise ValueError(f"env {name}: expected shape {ours.shape} (the agent's), got {theirs.shape}")
 
     # --- the agent's whole state, for checkpoints ------------------------------------------------------
     def networks(self) -> dict[str, Params]:

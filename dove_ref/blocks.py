@@ -25,6 +25,7 @@ from concurrent.futures import ThreadPoolExecutor, wait
 import numpy as np
 
 from dove_ref.activations import Scratch
+from dove_ref.checks import check_int
 
 BLOCK_ELEMENTS = 2**15
 """Elements per block (256 KiB of float64): a block and its scratch fit in L2."""
@@ -41,8 +42,7 @@ def set_threads(n: int) -> int:
     Process-wide, like `runs.keep_freed_memory`: only the owner of a process calls it. Returns the
     previous n. Same bits for every n."""
     global _pool, _threads
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise ValueError(f"set_threads: expected an int n >= 1, got {n!r}")
+    n = check_int(n, "set_threads n", 1)
     previous = _threads
     if _pool is not None:
         _pool.shutdown()
@@ -74,6 +74,8 @@ def for_blocks(block: BlockFn, shape: tuple[int, int, int]) -> None:
     """block(l, rows, tmp) on the `row_blocks` of an (L, R, d) array; with `set_threads(n)`, the blocks
     are dealt out among n threads in turn, and this returns when all are done."""
     jobs = row_blocks(shape)
+    if not jobs:  # an empty array: nothing to do
+        return
     rows, d = max(rs.stop - rs.start for _, rs in jobs), shape[2]
     n = min(_threads, len(jobs))
     if n == 1:

@@ -22,17 +22,56 @@ def as_f64(x: object, name: str, shape: tuple[int | None, ...] | None = None) ->
     `shape` may contain None for "any size" on that axis. This is the package's float64 boundary:
     env observations are float32, everything inside `dove_ref` is float64.
     """
+    if x is None or np.iscomplexobj(x):  # NumPy would make None a NaN and drop imaginary parts
+        raise ValueError(f"{name}: expected a real numeric array, got {type(x).__name__} {x!r:.80}")
     try:
         arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
         raise ValueError(f"{name}: expected a numeric array, got {type(x).__name__}") from err
     if shape is not None:
         ok = arr.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, arr.shape))
         if not ok:
-            want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+            want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
             raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
     check_finite(arr, name)
     return arr
+
+
+def is_real(value: object) -> bool:
+    """True for a real number: a Python or NumPy int or float, not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def is_int(value: object) -> bool:
+    """True for a Python or NumPy integer, not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def check_int(value: object, name: str, low: int) -> int:
+    """`value` as an int if it is an integer >= low, else ValueError naming it."""
+    if not (is_int(value) and value >= low):
+        raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def check_number(
+    value: object, name: str, low: float = -np.inf, high: float = np.inf, *, open_low: bool = False,
+    open_high: bool = False,
+) -> float:
+    """`value` as a float if it is a real number in the interval from low to high (each end closed
+    unless open_*), else ValueError naming it and the interval. NaN is never in an interval."""
+    ok = is_real(value) and (low < value if open_low else low <= value) and (
+        value < high if open_high else value <= high)
+    if not ok:
+        interval = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+        raise ValueError(f"{name}: expected a number in {interval}, got {value!r}")
+    return float(value)
+
+
+def check_rows(x: np.ndarray, name: str) -> None:
+    """Raise ValueError unless `x` is a batch (B, d) with B >= 1 (a mean over no rows has no value)."""
+    if x.ndim != 2 or x.shape[0] == 0:
+        raise ValueError(f"{name}: expected a batch of shape (B, d) with B >= 1, got shape {x.shape}")
 
 
 def check_finite(arr: np.ndarray, name: str) -> None:
@@ -70,9 +109,22 @@ def box_space(space: object, name: str) -> spaces.Box:
     return space
 
 
+def check_same_box(space: object, ours: spaces.Box, name: str) -> None:
+    """Raise ValueError unless `space` is a Box with the shape and bounds of `ours` (the agent's): an agent
+    built for other bounds would scale its inputs and actions wrongly."""
+    theirs = box_space(space, name)
+    if theirs.shape != ours.shape:
+        raise ValueError(f"{name}: expected shape {ours.shape} (the agent's), got {theirs.shape}")
+    if not (np.array_equal(theirs.low, ours.low) and np.array_equal(theirs.high, ours.high)):
+        raise ValueError(f"{name}: expected the agent's bounds {ours.low}..{ours.high}, "
+                         f"got {theirs.low}..{theirs.high}")
+
+
 def action_box(space: object) -> tuple[np.ndarray, np.ndarray]:
     """Centre and half-range of a finite 1-d action Box, as float64 arrays of shape (m,)."""
     box = box_space(space, "action_space")
+    if not np.issubdtype(box.dtype, np.floating):  # an integer Box would truncate the policy's actions
+        raise ValueError(f"action_space: expected a floating-point Box, got dtype {box.dtype}")
     low, high = box.low.astype(np.float64), box.high.astype(np.float64)
     if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
         raise ValueError(f"action_space: expected finite bounds with high > low, got {low}..{high}")

@@ -15,11 +15,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import numpy as np
+
+from dove_ref.checks import is_int, is_real
 from dove_ref.mlp import ACTIVATIONS
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -134,24 +133,30 @@ class Config:
     """Root seed: every random stream of a run is spawned from np.random.SeedSequence(seed)."""
 
     def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):  # types first, so that every range check below compares numbers
+            value = getattr(self, field.name)
+            if field.type == "float" and not is_real(value):
+                raise ValueError(f"Config.{field.name}: expected a number, got {value!r}")
+            if isinstance(value, (np.integer, np.floating)):  # NumPy scalars as Python numbers, for JSON
+                object.__setattr__(self, field.name, value.item())
         positive_ints = ["K", "B", "M", "T", "batch_size", "model_steps", "model_batch_size", "value_steps"]
         for name in positive_ints:
             value = getattr(self, name)
-            if not _is_int(value) or value < 1:
+            if not is_int(value) or value < 1:
                 raise ValueError(f"Config.{name}: expected an integer >= 1, got {value!r}")
-        if self.N is not None and (not _is_int(self.N) or self.N < 1):
+        if self.N is not None and (not is_int(self.N) or self.N < 1):
             raise ValueError(f"Config.N: expected None or an integer >= 1, got {self.N!r}")
         if not 0.0 <= self.gamma < 1.0:
             raise ValueError(f"Config.gamma: expected a value in [0, 1), got {self.gamma!r}")
-        if not self.beta >= 0.0:  # also rejects NaN
-            raise ValueError(f"Config.beta: expected beta >= 0 (beta = 0 is greedy), got {self.beta!r}")
+        if not 0.0 <= self.beta < float("inf"):  # also rejects NaN
+            raise ValueError(f"Config.beta: expected a finite beta >= 0 (beta = 0 is greedy), got {self.beta!r}")
         positive = ["eps_sigma", "perturb_floor", "model_lr", "input_std_floor", "target_std_floor",
                     "reward_std_floor", "policy_lr", "policy_init_scale", "value_lr", "value_init_scale",
                     "value_std_floor",
                     "adam_eps"]
         for name in positive:
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0.0 < value < float("inf")):
+            if not 0.0 < value < float("inf"):
                 raise ValueError(f"Config.{name}: expected a finite value > 0, got {value!r}")
         for name in ("divergence_factor", "perturb_cap"):  # inf turns the check or the cap off; NaN is rejected
             if not getattr(self, name) > 0.0:
@@ -168,16 +173,16 @@ class Config:
                 raise ValueError(f"Config.{name}: expected a value in [0, 1), got {getattr(self, name)!r}")
         for name in ("model_hidden", "policy_hidden", "value_hidden"):
             widths = getattr(self, name)
-            if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
+            if not isinstance(widths, tuple) or not all(is_int(w) and w >= 1 for w in widths):
                 raise ValueError(f"Config.{name}: expected a tuple of integers >= 1, got {widths!r}")
         for name in ("model_activation", "policy_activation", "value_activation"):
-            if getattr(self, name) not in ACTIVATIONS:
+            if not isinstance(getattr(self, name), str) or getattr(self, name) not in ACTIVATIONS:
                 raise ValueError(
                     f"Config.{name}: expected one of {sorted(ACTIVATIONS)}, got {getattr(self, name)!r}"
                 )
         if not isinstance(self.clip_rollout_states, bool):
             raise ValueError(f"Config.clip_rollout_states: expected True or False, got {self.clip_rollout_states!r}")
-        if not _is_int(self.seed) or self.seed < 0:
+        if not is_int(self.seed) or self.seed < 0:
             raise ValueError(f"Config.seed: expected an integer >= 0, got {self.seed!r}")
 
     @property

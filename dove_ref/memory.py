@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dove_ref.checks import as_f64
+from dove_ref.checks import as_f64, check_int, check_number
 
 
 class Memory(NamedTuple):
@@ -75,6 +75,10 @@ def initial_states(
     floor and cap are per dimension, (n,) or scalars; unperturbed is a number of rows (0..batch_size)."""
     if len(memory) == 0:
         raise ValueError("initial_states: memory is empty; collect an episode first")
+    check_int(batch_size, "initial_states batch_size", 1)
+    check_number(perturb_scale, "initial_states perturb_scale", 0.0, np.inf, open_high=True)
+    if not (np.all(np.asarray(floor) >= 0) and np.all(np.isfinite(floor)) and np.all(np.asarray(cap) > 0)):
+        raise ValueError(f"initial_states: expected finite floors >= 0 and caps > 0 (inf: none), got {floor}, {cap}")
     if not 0 <= unperturbed <= batch_size:
         raise ValueError(f"initial_states: unperturbed must be in [0, {batch_size}] rows, got {unperturbed}")
     idx = rng.integers(len(memory), size=batch_size)

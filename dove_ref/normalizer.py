@@ -11,14 +11,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from dove_ref.checks import check_finite
+
 
 def fit_normalizer(data: np.ndarray, floor: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
     """Mean and floored population std over the leading axis of `data` (D, d) -> ((d,), (d,))."""
     if data.ndim != 2 or data.shape[0] == 0:
         raise ValueError(f"fit_normalizer: expected a non-empty (D, d) array, got shape {data.shape}")
+    check_finite(data, "fit_normalizer data")
     floor = np.broadcast_to(np.asarray(floor, dtype=np.float64), data.shape[1:])
-    if np.any(floor <= 0):
-        raise ValueError(f"fit_normalizer: the std floor must be > 0, got {floor}")
+    if not np.all((floor > 0) & (floor < np.inf)):  # also rejects NaN
+        raise ValueError(f"fit_normalizer: expected finite std floors > 0, got {floor}")
     return data.mean(axis=0), np.maximum(data.std(axis=0), floor)
 
 

@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from dove_ref.checks import as_f64, check_int, check_number, check_rows
 from dove_ref.ensemble import ModelStepCache, model_predict, model_step, model_step_input_backward
 from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, predict, trainable_keys
 
@@ -53,6 +54,10 @@ class RolloutCache(NamedTuple):
 
 def ucb_forward(eta: np.ndarray, beta: float, eps_sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eqs. (4)-(5): eta (M, B) -> mu, sigma, ucb, each (B,). Population variance (1/M)."""
+    check_number(beta, "beta (eq. 5)", 0.0, np.inf, open_high=True)
+    check_number(eps_sigma, "eps_sigma", 0.0, np.inf, open_low=True, open_high=True)
+    if eta.ndim != 2 or eta.size == 0:
+        raise ValueError(f"ucb_forward: expected eta of shape (M, B) with M, B >= 1, got {eta.shape}")
     mu = eta.mean(axis=0)
     var = np.mean((eta - mu) ** 2, axis=0)
     sigma = np.sqrt(var + eps_sigma)
@@ -111,6 +116,10 @@ def _rollout(
     policy: Params, model: Params, value: Params, s0: np.ndarray, T: int, gamma: float, beta: float,
     eps_sigma: float, state_box: StateBox | None, *, keep_cache: bool,
 ) -> tuple[Rollout, RolloutCache | None]:
+    check_int(T, "rollout horizon T", 1)
+    check_number(gamma, "gamma (eq. 3)", 0.0, 1.0)
+    s0 = as_f64(s0, "initial states s0", (None, policy["W0"].shape[-2]))
+    check_rows(s0, "initial states s0")
     M = model["W0"].shape[0]
     s = np.broadcast_to(s0, (M, *s0.shape))
     eta = np.zeros(s.shape[:2])
@@ -152,6 +161,7 @@ def ucb_rollout_backward(
     T = len(cache.model)
     if d_ucb is None:
         d_ucb = np.full(out.ucb.shape, 1.0 / out.ucb.shape[0])
+    d_ucb = as_f64(d_ucb, "cotangent d_ucb", out.ucb.shape)
     d_eta = ucb_backward(out.eta, out.mu, out.sigma, cache.beta, d_ucb)
     # the models and V are not trained by J: only their input gradients are computed
     ds = input_backward(value, cache.value, (cache.gamma**T * d_eta)[..., None])

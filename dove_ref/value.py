@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from dove_ref.checks import as_f64, check_number, check_rows
 from dove_ref.mlp import Params, activation_names, forward, n_layers, param_backward
 
 
 def value_loss(value: Params, s0: np.ndarray, target: np.ndarray) -> tuple[float, Params]:
     """Eq. (6), value part: s0 (B, n), target ucb (B,) -> (L_value, dL_value/d value params)."""
-    if target.shape != s0.shape[:1]:
-        raise ValueError(f"value_loss: expected target of shape ({s0.shape[0]},), got {target.shape}")
+    check_rows(s0, "value_loss s0")
+    target = as_f64(target, "value_loss target", s0.shape[:1])
     v, cache = forward(value, s0)
     resid = v[:, 0] - target
     B = s0.shape[0]
@@ -57,7 +58,7 @@ def explained_variance(v: np.ndarray, target: np.ndarray, std_floor: float) -> f
     """
     if v.shape != target.shape or v.ndim != 1:
         raise ValueError(f"explained_variance: expected v and target of one shape (B,), got {v.shape}, {target.shape}")
-    std = max(float(target.std()), std_floor)
+    std = max(float(target.std()), check_number(std_floor, "explained_variance std_floor", 0.0, open_low=True))
     return 1.0 - float(np.var(target - v)) / std**2
 
 

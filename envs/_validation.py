@@ -36,9 +36,30 @@ def check_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarr
     return np.clip(arr.reshape(shape), -_F32_MAX, _F32_MAX).astype(np.float32)
 
 
+def check_batch(x: Any, size: int, name: str) -> np.ndarray:
+    """`x` as a float64 array of shape (..., size) with finite entries, else ValueError: the pure functions
+    of the envs (dynamics, reward, projections) take batches and must not turn a NaN into a number."""
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.shape[-1:] != (size,):
+        raise ValueError(f"{name}: expected shape (..., {size}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: expected finite values, got {arr.tolist() if arr.size <= 8 else 'NaN/inf'}")
+    return arr
+
+
+def check_bool(name: str, value: Any, env_name: str) -> bool:
+    """Return `value` if it is a bool (Python's or NumPy's), else raise ValueError: a string such as
+    "False" would otherwise count as true."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{env_name}: {name} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def check_nonnegative(name: str, value: Any, env_name: str) -> float:
     """Return `value` as a float if it is a finite number >= 0, else raise ValueError."""
     try:
+        if isinstance(value, (bool, np.bool_)):
+            raise TypeError("a bool is not a weight")
         v = float(value)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{env_name}: {name} must be a finite number >= 0, got {value!r}") from err

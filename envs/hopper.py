@@ -11,7 +11,7 @@ import pymunk
 from gymnasium import spaces
 
 from . import render
-from ._validation import check_action, check_nonnegative, check_options, check_range
+from ._validation import check_action, check_bool, check_nonnegative, check_options, check_range
 
 # Physics (SI units; pymunk's x is MuJoCo's x, pymunk's y is MuJoCo's z).
 GRAVITY = 9.81
@@ -148,7 +148,7 @@ class HopperEnv(gym.Env):
         self.forward_reward_weight = check_nonnegative("forward_reward_weight", forward_reward_weight, "Hopper")
         self.ctrl_cost_weight = check_nonnegative("ctrl_cost_weight", ctrl_cost_weight, "Hopper")
         self.healthy_reward = check_nonnegative("healthy_reward", healthy_reward, "Hopper")
-        self.terminate_when_unhealthy = bool(terminate_when_unhealthy)
+        self.terminate_when_unhealthy = check_bool("terminate_when_unhealthy", terminate_when_unhealthy, "Hopper")
         self.healthy_z_range = check_range("healthy_z_range", healthy_z_range, "Hopper")
         self.healthy_angle_range = check_range("healthy_angle_range", healthy_angle_range, "Hopper")
         self.healthy_state_range = check_range("healthy_state_range", healthy_state_range, "Hopper")

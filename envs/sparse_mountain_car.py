@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import render
-from ._validation import check_action, check_nonnegative, check_options
+from ._validation import check_action, check_batch, check_bool, check_nonnegative, check_options
 
 # Constants of gymnasium's MountainCarContinuous-v0.
 MIN_ACTION = -1.0
@@ -44,10 +44,10 @@ def dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     the float64 increment +-0.0015 - hill rounded to float32; the velocity and position updates and
     clips are float32. The result is returned as float64, so every state lies on the float32 grid.
     """
-    state = np.asarray(state, dtype=np.float64)
+    state = check_batch(state, 2, "mountain car dynamics: state [x, v]")
     x = state[..., 0].astype(np.float32)
     v = state[..., 1].astype(np.float32)
-    a = _force(action)
+    a = _force(check_batch(action, 1, "mountain car dynamics: action"))
     hill = 0.0025 * np.cos((3 * x).astype(np.float64))
     in_range = (a >= MIN_ACTION) & (a <= MAX_ACTION)
     increment = np.where(
@@ -71,9 +71,7 @@ def project_observation(obs: np.ndarray) -> np.ndarray:
     as `dynamics` does after every step: (x, v) = (-1.2, v < 0) is in the Box but no state of the env.
     For agents that perturb observations (DOVE's initial conditions): clipped perturbations pile up on
     the Box's edges, and a model is never corrected at a state the car cannot be in."""
-    obs = np.array(obs, dtype=np.float64)
-    if obs.shape[-1:] != (2,):
-        raise ValueError(f"project_observation: expected observations of shape (..., 2), got {obs.shape}")
+    obs = check_batch(obs, 2, "mountain car project_observation: [x, v]")
     obs = np.clip(obs, OBS_LOW, OBS_HIGH)  # float64, onto the Box's float32 edges
     obs[..., 1] = np.where((obs[..., 0] <= OBS_LOW[0]) & (obs[..., 1] < 0), 0.0, obs[..., 1])
     return obs
@@ -163,7 +161,7 @@ class SparseMountainCarEnv(gym.Env):
         super().reset(seed=seed)
         options = check_options(options, ["randomize"], "SparseMountainCar")
         x = START_POSITION
-        if options.get("randomize", False):
+        if check_bool("options['randomize']", options.get("randomize", False), "SparseMountainCar"):
             x = float(np.float32(self.np_random.uniform(low=-0.6, high=-0.4)))
         self.state = np.array([x, 0.0])
         return self.state.astype(np.float32), {}

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import render
-from ._validation import check_action, check_nonnegative, check_options
+from ._validation import check_action, check_batch, check_bool, check_nonnegative, check_options
 
 # Constants of gymnasium's Pendulum-v1.
 G = 10.0
@@ -42,9 +42,9 @@ def dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     taken as float32 (the action space's dtype) and Pendulum-v1's `3.0 * u` is then a float32 product;
     everything else is float64. Vectorised over any leading batch shape.
     """
-    state = np.asarray(state, dtype=np.float64)
+    state = check_batch(state, 2, "pendulum dynamics: state [theta, theta_dot]")
     th, thdot = state[..., 0], state[..., 1]
-    u = _torque(action)
+    u = _torque(check_batch(action, 1, "pendulum dynamics: action"))
     newthdot = thdot + (3 * G / (2 * L) * np.sin(th) + 3.0 / (M * L**2) * u) * DT
     newthdot = np.clip(newthdot, -MAX_SPEED, MAX_SPEED)
     newth = th + newthdot * DT
@@ -63,7 +63,7 @@ def project_observation(obs: np.ndarray) -> np.ndarray:
     ((0, 0) goes to (1, 0)); thdot is left as it is. For agents that perturb observations (DOVE's
     initial conditions). (Clipping thdot to +-MAX_SPEED too was measured: it cost the sparse pendulum's
     seed 0 its first reward within 9 episodes, so optimism about speeds beyond 8 rad/s is left in.)"""
-    obs = np.array(obs, dtype=np.float64)
+    obs = check_batch(obs, 3, "pendulum project_observation: [cos, sin, theta_dot]").copy()
     r = np.hypot(obs[..., 0], obs[..., 1])
     on_circle = r > 0
     radius = np.where(on_circle, r, 1.0)  # no division by 0 where (c, s) = (0, 0)
@@ -158,7 +158,7 @@ class SparsePendulumEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = check_options(options, ["randomize"], "SparsePendulum")
-        if options.get("randomize", False):
+        if check_bool("options['randomize']", options.get("randomize", False), "SparsePendulum"):
             self.state = self.np_random.uniform(low=[-np.pi, -1.0], high=[np.pi, 1.0])
         else:
             self.state = np.array([np.pi, 0.0])

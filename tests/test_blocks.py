@@ -72,6 +72,6 @@ def test_workers_use_the_callers_floating_point_error_handling():
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
 def test_set_threads_rejects_what_is_not_a_count(bad):
-    with pytest.raises(ValueError, match="expected an int n >= 1"):
+    with pytest.raises(ValueError, match="set_threads n: expected an integer >= 1"):
         blocks.set_threads(bad)
     assert blocks.threads() == 1

@@ -71,8 +71,8 @@ def test_every_field_has_a_docstring_in_the_source():
 @pytest.mark.parametrize(
     ("overrides", "match"),
     [
-        ({"beta": -1}, r"Config.beta: expected beta >= 0 \(beta = 0 is greedy\), got -1"),
-        ({"beta": math.nan}, r"Config.beta: expected beta >= 0"),
+        ({"beta": -1}, r"Config.beta: expected a finite beta >= 0 \(beta = 0 is greedy\), got -1"),
+        ({"beta": math.nan}, r"Config.beta: expected a finite beta >= 0"),
         ({"M": 0}, r"Config.M: expected an integer >= 1, got 0"),
         ({"M": 2.0}, r"Config.M: expected an integer >= 1"),
         ({"M": True}, r"Config.M: expected an integer >= 1"),

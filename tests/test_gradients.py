@@ -158,7 +158,7 @@ def test_squash_penalty_value_and_gradients(seed, n, m, hidden, act, B, weight):
 
 def test_value_loss_rejects_a_target_of_the_wrong_shape():
     value = random_mlp(np.random.default_rng(0), (2, 3, 1), "tanh")
-    with pytest.raises(ValueError, match=r"expected target of shape \(4,\)"):
+    with pytest.raises(ValueError, match=r"value_loss target: expected shape \(4,\)"):
         value_loss(value, np.zeros((4, 2)), np.zeros((4, 1)))
 
 

@@ -58,8 +58,8 @@ def test_add_casts_float32_and_lists_to_float64():
         ("a", np.zeros((2, 3)), r"memory action a: expected shape \(2, 2\), got \(2, 3\)"),
         ("a", np.zeros((3, 2)), r"memory action a: expected shape \(2, 2\)"),
         ("s_next", np.zeros((1, 3)), r"memory next state s_next: expected shape \(2, 3\), got \(1, 3\)"),
-        ("r", np.zeros((2, 1)), r"memory reward r: expected shape \(\*\), got \(2, 1\)"),
-        ("r", np.zeros(()), r"memory reward r: expected shape \(\*\), got \(\)"),
+        ("r", np.zeros((2, 1)), r"memory reward r: expected shape \(\*,\), got \(2, 1\)"),
+        ("r", np.zeros(()), r"memory reward r: expected shape \(\*,\), got \(\)"),
         ("r", np.zeros(3), r"memory state s: expected shape \(3, 3\), got \(2, 3\)"),  # k is taken from r
         ("s", np.array([[0.0, np.nan, 0.0], [0.0, 0.0, 0.0]]), r"memory state s: expected finite values, found 1"),
         ("a", np.array([[0.0, 0.0], [np.inf, 0.0]]), r"memory action a: expected finite values.*index \(1, 0\)"),

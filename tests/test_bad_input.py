@@ -1,0 +1,210 @@
+"""Bad input to the public functions raises ValueError naming what was wrong; never a silent number.
+
+Each case here once returned a number or failed deep inside NumPy (an audit of the package's inputs).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import dove_envs
+import gymnasium as gym
+import numpy as np
+import pytest
+from dove_envs import hopper, sparse_mountain_car, sparse_pendulum
+from gymnasium import spaces
+
+from dove_ref import adam, blocks, memory, normalizer, rollout, value
+from dove_ref.agent import DOVE
+from dove_ref.checks import DivergenceError, as_f64
+from dove_ref.config import Config
+from dove_ref.networks import init_model, init_policy, init_value, squash_penalty
+
+SMALL = Config(M=2, T=2, B=2, N=5, batch_size=4, model_hidden=(8,), policy_hidden=(8,), value_hidden=(8,),
+               model_steps=2, model_batch_size=4)
+
+
+def networks(cfg: Config = SMALL, n: int = 3, m: int = 1):
+    rng = np.random.default_rng(0)
+    scale = np.ones(n)
+    return (init_policy(rng, scale, np.zeros(m), np.ones(m), cfg), init_model(rng, n, m, cfg),
+            init_value(rng, scale, cfg))
+
+
+S0 = np.random.default_rng(1).normal(size=(4, 3))
+RULES = {"T": 2, "gamma": 0.9, "beta": 1.0, "eps_sigma": 1e-8}
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"beta": -1.0}, r"beta \(eq. 5\): expected a number in \[0, inf\), got -1.0"),
+        ({"beta": np.nan}, r"beta \(eq. 5\)"),
+        ({"beta": True}, r"beta \(eq. 5\)"),
+        ({"gamma": 1.5}, r"gamma \(eq. 3\): expected a number in \[0, 1\]"),
+        ({"T": 0}, r"rollout horizon T: expected an integer >= 1, got 0"),
+        ({"T": 2.5}, r"rollout horizon T"),
+        ({"eps_sigma": -1.0}, r"eps_sigma: expected a number in \(0, inf\)"),
+        ({"s0": np.full((4, 3), np.nan)}, r"initial states s0: expected finite values"),
+        ({"s0": np.zeros((0, 3))}, r"initial states s0: expected a batch of shape \(B, d\) with B >= 1"),
+        ({"s0": np.zeros((4, 2))}, r"initial states s0: expected shape \(\*, 3\)"),
+        ({"s0": S0.tolist()}, None),  # a nested list is an array like any other
+    ],
+)
+def test_rollouts_check_their_constants_and_initial_states(change, match):
+    policy, model, val = networks()
+    kw = {**RULES, **change}
+    s0 = kw.pop("s0", S0)
+    if match is None:
+        assert np.isfinite(rollout.ucb_returns(policy, model, val, s0, **kw).J)
+        return
+    for fn in (rollout.ucb_rollout, rollout.ucb_returns):
+        with pytest.raises(ValueError, match=match):
+            fn(policy, model, val, s0, **kw)
+
+
+def test_rollout_backward_checks_its_cotangent():
+    policy, model, val = networks()
+    out, cache = rollout.ucb_rollout(policy, model, val, S0, **RULES)
+    for bad, match in [(np.full(4, np.nan), "expected finite"), (np.ones(3), r"expected shape \(4,\)")]:
+        with pytest.raises(ValueError, match=rf"cotangent d_ucb: {match}"):
+            rollout.ucb_rollout_backward(policy, model, val, out, cache, d_ucb=bad)
+
+
+def test_value_loss_and_squash_penalty_need_a_finite_nonempty_batch():
+    policy, _, val = networks()
+    with pytest.raises(ValueError, match="value_loss target: expected finite values"):
+        value.value_loss(val, S0, np.full(4, np.nan))
+    with pytest.raises(ValueError, match=r"value_loss s0: expected a batch of shape \(B, d\) with B >= 1"):
+        value.value_loss(val, np.zeros((0, 3)), np.zeros(0))
+    with pytest.raises(ValueError, match=r"squash_penalty s0: expected a batch"):
+        squash_penalty(policy, np.zeros((0, 3)), 0.01)
+    with pytest.raises(ValueError, match=r"explained_variance std_floor"):
+        value.explained_variance(np.ones(4), np.ones(4), 0.0)
+
+
+def test_an_empty_batch_passes_through_the_elementwise_blocks():
+    called = []
+    blocks.for_blocks(lambda *args: called.append(args), (0, 5, 3))
+    blocks.for_blocks(lambda *args: called.append(args), (2, 0, 3))
+    assert called == []
+
+
+@pytest.mark.parametrize(
+    ("grads", "kw", "match"),
+    [
+        ({"W": np.ones((2, 3))}, {}, r"gradient 'W' of shape \(2, 3\) does not match .* \(shape \(3,\)\)"),
+        ({"V": np.ones(3)}, {}, r"gradient 'V' .* does not match a trainable parameter"),
+        ({"W": np.ones(3)}, {"lr": -1.0}, r"adam lr: expected a number in \(0, inf\)"),
+        ({"W": np.ones(3)}, {"lr": np.nan}, r"adam lr"),
+        ({"W": np.ones(3)}, {"beta1": 1.0}, r"adam beta1: expected a number in \[0, 1\)"),
+        ({"W": np.ones(3)}, {"eps": 0.0}, r"adam eps"),
+    ],
+)
+def test_adam_step_rejects_mismatched_gradients_and_bad_constants(grads, kw, match):
+    params = {"W": np.ones(3)}
+    with pytest.raises(ValueError, match=match):
+        adam.adam_step(params, grads, adam.adam_init(params, ["W"]), **{"lr": 1e-3, **kw})
+
+
+def test_normaliser_and_initial_states_reject_nan_floors_and_scales():
+    with pytest.raises(ValueError, match="expected finite std floors > 0"):
+        normalizer.fit_normalizer(np.ones((3, 2)), np.nan)
+    with pytest.raises(ValueError, match="fit_normalizer data: expected finite values"):
+        normalizer.fit_normalizer(np.array([[np.nan], [1.0]]), 0.1)
+    mem = memory.Memory.empty(2, 1).add(np.zeros((3, 2)), np.zeros((3, 1)), np.ones((3, 2)), np.zeros(3))
+    rng = np.random.default_rng(0)
+    for args, kw, match in [
+        ((4, np.nan, 0.1), {}, "perturb_scale"),
+        ((4, -1.0, 0.1), {}, "perturb_scale"),
+        ((4, 2.0, np.nan), {}, "expected finite floors >= 0 and caps > 0"),
+        ((4, 2.0, 0.1), {"cap": -1.0}, "expected finite floors >= 0 and caps > 0"),
+        ((-1, 2.0, 0.1), {}, r"initial_states batch_size: expected an integer >= 1, got -1"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            memory.initial_states(mem, rng, *args, **kw)
+
+
+@pytest.mark.parametrize(
+    ("x", "match"),
+    [(None, "expected a real numeric array, got NoneType"), (np.array([1 + 2j]), "expected a real numeric array"),
+     ([10**400], "expected a numeric array")],
+)
+def test_as_f64_names_what_is_not_a_real_number(x, match):
+    with pytest.raises(ValueError, match=match):
+        as_f64(x, "x")
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"beta": "2"}, r"Config.beta: expected a number, got '2'"),
+        ({"gamma": None}, r"Config.gamma: expected a number, got None"),
+        ({"beta": True}, r"Config.beta: expected a number, got True"),
+        ({"model_lr": False}, r"Config.model_lr: expected a number"),
+        ({"beta": float("inf")}, r"Config.beta: expected a finite beta >= 0"),
+        ({"model_activation": ["tanh"]}, r"Config.model_activation: expected one of"),
+    ],
+)
+def test_config_rejects_what_is_not_a_number_with_a_value_error(overrides, match):
+    with pytest.raises(ValueError, match=match):
+        Config(**overrides)
+
+
+def test_config_takes_numpy_scalars_as_python_numbers():
+    cfg = Config(M=np.int64(3), seed=np.int64(2), model_lr=np.float32(1e-3))
+    assert (type(cfg.M), type(cfg.seed), type(cfg.model_lr)) == (int, int, float)
+    assert cfg.model_lr == float(np.float32(1e-3))
+
+
+def test_agent_rejects_an_integer_action_box_and_an_env_with_other_bounds():
+    obs = spaces.Box(-1.0, 1.0, (3,))
+    with pytest.raises(ValueError, match="action_space: expected a floating-point Box, got dtype int64"):
+        DOVE(obs, spaces.Box(-2, 2, (1,), np.int64), SMALL)
+    env = gym.make("dove_envs/SparsePendulum-v0")
+    agent = DOVE(env.observation_space, spaces.Box(-0.1, 0.1, (1,), np.float32), SMALL)
+    with pytest.raises(ValueError, match=r"env action_space: expected the agent's bounds \[-0.1\]..\[0.1\]"):
+        agent.train(env, 1)
+
+
+def test_agent_misuse_gets_a_clear_error():
+    env = gym.make("dove_envs/SparsePendulum-v0")
+    with pytest.raises(ValueError, match="project_states: expected None or a function"):
+        DOVE(env.observation_space, env.action_space, SMALL, project_states="x")
+    agent = DOVE(env.observation_space, env.action_space, SMALL)
+    with pytest.raises(ValueError, match="improve: memory is empty; collect an episode first"):
+        agent.improve()
+    with pytest.raises(ValueError, match="train episodes: expected an integer >= 0, got -1"):
+        agent.train(env, -1)
+    with pytest.raises(ValueError, match="info_keys to be a tuple of str, got 'in_goal'"):
+        agent.train(env, 1, info_keys="in_goal")
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_overflowing_ucb_targets_stop_the_run_as_a_divergence():
+    env = gym.make("dove_envs/SparsePendulum-v0")
+    agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(SMALL, value_init_scale=1e300))
+    with pytest.raises(DivergenceError, match="UCB target"):
+        agent.train(env, 1)
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda: dove_envs.pendulum_reward(np.array([np.nan, 0.0]), np.zeros(1)), "expected finite values"),
+        (lambda: dove_envs.mountain_car_dynamics(np.array([-0.5, 0.0]), np.array([np.nan])), "action: expected finite"),
+        (lambda: sparse_pendulum.project_observation(np.array([np.nan, 0.0, 0.0])), "expected finite values"),
+        (lambda: sparse_pendulum.project_observation(np.zeros(4)), r"expected shape \(\.\.\., 3\), got \(4,\)"),
+        (lambda: sparse_mountain_car.project_observation(np.array([np.nan, 0.0])), "expected finite values"),
+        (lambda: dove_envs.pendulum_dynamics(np.array([0.1, 0.2, 99.0]), np.zeros(1)), r"state .*\(\.\.\., 2\)"),
+        (lambda: dove_envs.pendulum_dynamics(np.zeros(2), np.array([1.0, -1.0])), r"action: expected shape"),
+        (lambda: dove_envs.pendulum_dynamics(np.zeros(2), 0.5), r"action: expected shape \(\.\.\., 1\), got \(\)"),
+        (lambda: hopper.HopperEnv(terminate_when_unhealthy="False"), "terminate_when_unhealthy must be True or False"),
+        (lambda: hopper.HopperEnv(ctrl_cost_weight=True), "ctrl_cost_weight must be a finite number >= 0"),
+        (lambda: sparse_pendulum.SparsePendulumEnv().reset(options={"randomize": "no"}), "must be True or False"),
+        (lambda: sparse_mountain_car.SparseMountainCarEnv().reset(options={"randomize": 1}), "must be True or False"),
+    ],
+)
+def test_env_functions_and_arguments_reject_what_would_give_a_wrong_number(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
