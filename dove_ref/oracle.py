@@ -193,7 +193,8 @@ GOLDEN_CASES: dict[str, dict] = {
 
 
 def write_golden(directory: str | Path) -> list[Path]:
-    """(Re)generate the golden files in `directory`. Deterministic: unchanged mathematics, unchanged bytes."""
+    """(Re)generate the golden files in `directory`. Deterministic: unchanged mathematics, unchanged bytes on
+    the machine that wrote them (another CPU or BLAS can change last bits of gradients; see the README)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from dove_ref.mlp import ACTIVATIONS, Params, init_mlp, n_layers, trainable_keys
+from dove_ref.mlp import ACTIVATIONS, Params, init_mlp, trainable_keys
 
 Case = dict[str, np.ndarray]
 
@@ -20,6 +20,12 @@ NETS = ("policy", "model", "value")
 
 _SCALARS = ("gamma", "beta", "eps_sigma", "squash_penalty", "adam/lr", "adam/beta1", "adam/beta2", "adam/eps")
 _INTEGERS = ("T", "adam/step")
+_BATCH = ("batch/s", "batch/a", "batch/s_next", "batch/r")
+_NORMALISERS = ("in_mean", "in_std", "out_mean", "out_std")
+_ACTIVATION_KEYS = ("hidden_activation", "output_activation")
+_ADAM_PARTS = ("param", "grad", "m", "v")
+_BOUNDS = {"T": (1, False), "adam/step": (0, False), "eps_sigma": (0, True), "squash_penalty": (0, False)}
+"""Documented ranges (CASE_KEYS) of single keys: key -> (bound, strict); in_std, out_std and adam/v/* below."""
 
 
 # --- reading a case ------------------------------------------------------------------------------------
@@ -41,38 +47,101 @@ def adam_keys(case: Mapping[str, np.ndarray]) -> list[str]:
     return sorted((key[len("adam/param/"):] for key in case if key.startswith("adam/param/")), key=_layer_order)
 
 
+# --- checking a case -----------------------------------------------------------------------------------
+def _layers(params: Params) -> int:
+    # layers 0..k-1 from every W{i} and b{i}, so a missing W or b of any layer is named, not a shorter network
+    return 1 + max((int(key[1:]) for key in params if key[:1] in ("W", "b") and key[1:].isdigit()), default=0)
+
+
+def _kind(key: str) -> str | None:
+    # the dtype CASE_KEYS documents for key: 'int', 'str' or 'float'; None for a key outside the contract
+    if key in _INTEGERS:
+        return "int"
+    head, _, name = key.partition("/")
+    if head in NETS and name in _ACTIVATION_KEYS:
+        return "str"
+    if (key in (*_SCALARS, "s0", *_BATCH) or (head in NETS and (name in _NORMALISERS or _layer_order(name)[0] == 0))
+            or (head == "adam" and name.partition("/")[0] in _ADAM_PARTS and "/" in name)):
+        return "float"
+    return None
+
+
+def _missing(case: Mapping[str, np.ndarray]) -> list[str]:
+    want = [*_SCALARS, *_INTEGERS, "s0", *_BATCH]
+    for net in NETS:
+        layers = [f"{net}/{p}{i}" for i in range(_layers(net_params(case, net))) for p in "Wb"]
+        want += [*layers, *(f"{net}/{key}" for key in (*_NORMALISERS, *_ACTIVATION_KEYS))]
+    names = sorted({key.split("/", 2)[2] for key in case if key.count("/") >= 2 and key.split("/")[0] == "adam"
+                    and key.split("/")[1] in _ADAM_PARTS}, key=_layer_order)
+    want += [f"adam/{part}/{name}" for name in names for part in _ADAM_PARTS]
+    missing = [f"missing key {key!r}" for key in want if key not in case]
+    if not names:
+        missing.append("missing keys 'adam/param/{key}', ...: the Adam state needs at least one parameter")
+    return missing
+
+
+def _value_problem(key: str, kind: str | None, value: np.ndarray) -> str | None:
+    # one message per key: its dtype (and a scalar's shape), else non-finite entries, else its documented range
+    scalar = key in _SCALARS or key in _INTEGERS
+    if kind == "str":
+        return None  # checked with the network's activations
+    if kind is None:
+        bad = value.dtype.kind == "f" and value.dtype != np.float64
+    elif kind == "int":
+        bad = not np.issubdtype(value.dtype, np.integer)
+    else:
+        bad = value.dtype != np.float64
+    if scalar and (bad or value.shape != ()):
+        want = "integer" if kind == "int" else "float64"
+        return f"{key}: expected a 0-d {want} array, got shape {value.shape} {value.dtype}"
+    if bad:
+        return f"{key}: expected float64, got {value.dtype}"
+    if kind is None or value.size == 0:
+        return None
+    if not np.all(np.isfinite(value)):
+        index = tuple(int(i) for i in np.argwhere(~np.isfinite(value))[0])
+        return f"{key}: expected finite values, got {value[index]}" + (f" at index {index}" if index else "")
+    head, _, name = key.partition("/")
+    if key in _BOUNDS:
+        bound, strict = _BOUNDS[key]
+    elif (head in NETS and name in ("in_std", "out_std")) or key.startswith("adam/v/"):
+        bound, strict = 0, head != "adam"  # in_std, out_std > 0; adam/v >= 0
+    else:
+        return None
+    index = tuple(int(i) for i in np.unravel_index(int(np.argmin(value)), value.shape))
+    low = value[index].item()
+    if low > bound or (low == bound and not strict):
+        return None
+    what = ("an integer" if kind == "int" else "a value") if scalar else "every entry"
+    where = f" at index {index}" if index else ""
+    return f"{key}: expected {what} {'>' if strict else '>='} {bound}, got {low!r}{where}"
+
+
+def _fits(shape: tuple[int, ...], want: tuple[int | None, ...]) -> bool:
+    # None in want is a size that could not be read off a missing or misshapen key: it matches anything
+    return len(shape) == len(want) and all(w is None or s == w for s, w in zip(shape, want))
+
+
+def _show(want: tuple[int | None, ...]) -> str:
+    return "(" + ", ".join("?" if w is None else str(w) for w in want) + ("," if len(want) == 1 else "") + ")"
+
+
 def check_case(case: Mapping[str, np.ndarray]) -> None:
-    """Raise ValueError listing every missing key, wrong shape or dtype of `case` (see oracle.CASE_KEYS)."""
-    problems: list[str] = []
-
-    def need(key: str) -> np.ndarray | None:
-        if key not in case:
-            problems.append(f"missing key {key!r}")
-            return None
-        return np.asarray(case[key])
-
-    for key in (*_SCALARS, *_INTEGERS):
-        value = need(key)
-        if value is None:
-            continue
-        want = np.integer if key in _INTEGERS else np.float64
-        if value.shape != () or not np.issubdtype(value.dtype, want):
-            problems.append(f"{key}: expected a 0-d {want.__name__} array, got shape {value.shape} {value.dtype}")
+    """Raise ValueError naming every missing key, then every wrong dtype, non-finite entry, value out of its
+    documented range (CASE_KEYS) and wrong shape of `case`. Keys outside CASE_KEYS are ignored (but a float
+    one must be float64)."""
+    problems = _missing(case)
     for key, value in case.items():
-        value = np.asarray(value)
-        if value.dtype.kind == "f" and value.dtype != np.float64:
-            problems.append(f"{key}: expected float64, got {value.dtype}")
-    if "squash_penalty" in case and np.asarray(case["squash_penalty"]).shape == () and case["squash_penalty"] < 0:
-        problems.append(f"squash_penalty: expected a value >= 0, got {float(case['squash_penalty'])}")
-    if "T" in case and np.asarray(case["T"]).shape == () and int(case["T"]) < 1:
-        problems.append(f"T: expected an integer >= 1, got {int(case['T'])}")
+        problem = _value_problem(key, _kind(key), np.asarray(value))
+        if problem is not None:
+            problems.append(problem)
 
-    s0 = need("s0")
+    s0 = np.asarray(case["s0"]) if "s0" in case else None
     if s0 is not None and (s0.ndim != 2 or s0.shape[0] < 1):
         problems.append(f"s0: expected shape (B, n) with B >= 1, got {s0.shape}")
     n = s0.shape[1] if s0 is not None and s0.ndim == 2 else None
     policy, model = net_params(case, "policy"), net_params(case, "model")
-    W_last = policy.get(f"W{n_layers(policy) - 1}")
+    W_last = policy.get(f"W{_layers(policy) - 1}")
     m = np.shape(W_last)[-1] if W_last is not None and np.ndim(W_last) == 2 else None
     M = np.shape(model["W0"])[0] if np.ndim(model.get("W0")) == 3 else None
     dims = {
@@ -86,61 +155,48 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
     b = np.shape(case["batch/s"])[1] if np.ndim(case.get("batch/s")) == 3 else None
     for key, tail, names in (("batch/s", (n,), "M, b, n"), ("batch/a", (m,), "M, b, m"),
                              ("batch/s_next", (n,), "M, b, n"), ("batch/r", (), "M, b")):
-        value = need(key)
-        if value is not None and value.shape != (M, b, *tail):
-            problems.append(f"{key}: expected shape ({names}) = {(M, b, *tail)}, got {value.shape}")
+        if key in case and not _fits(np.shape(case[key]), (M, b, *tail)):
+            problems.append(f"{key}: expected shape ({names}) = {_show((M, b, *tail))}, got {np.shape(case[key])}")
 
-    names = adam_keys(case)
-    if not names:
-        problems.append("missing keys 'adam/param/{key}': the Adam state needs at least one parameter")
-    for name in names:
+    for name in adam_keys(case):
         shape = np.shape(case[f"adam/param/{name}"])
-        for part in ("grad", "m", "v"):
-            value = need(f"adam/{part}/{name}")
-            if value is not None and value.shape != shape:
-                problems.append(f"adam/{part}/{name}: expected shape {shape} (of adam/param/{name}), got {value.shape}")
-    extra = [k for k in case if k.startswith("adam/") and k.split("/")[1] in ("grad", "m", "v")
-             and k.split("/", 2)[2] not in names]
-    problems += [f"{k}: no matching adam/param/ key" for k in extra]
+        for key in (f"adam/{part}/{name}" for part in ("grad", "m", "v")):
+            if key in case and np.shape(case[key]) != shape:
+                problems.append(f"{key}: expected shape {shape} (of adam/param/{name}), got {np.shape(case[key])}")
     if problems:
         raise ValueError("invalid oracle case:\n  " + "\n  ".join(problems))
 
 
 def _check_net(params: Params, net: str, d_in: int | None, d_out: int | None, members: int | None) -> list[str]:
+    # shapes only: missing keys are named by _missing, and sizes of None (unknown) are not checked
     problems: list[str] = []
-    k = n_layers(params)
-    if k == 0:
-        return [f"missing keys '{net}/W0', '{net}/b0', ...: no layers for the {net}"]
+    k = _layers(params)
     lead = () if net != "model" else (members,)
     for i in range(k):
-        if f"W{i}" not in params or f"b{i}" not in params:
-            problems.append(f"{net}: layers must be numbered W0, b0, ..., W{k - 1}, b{k - 1} without gaps")
-            return problems
-        W, b = np.asarray(params[f"W{i}"]), np.asarray(params[f"b{i}"])
-        if W.ndim != len(lead) + 2 or (lead and W.shape[0] != members):
+        if f"W{i}" not in params:
+            continue
+        W = np.asarray(params[f"W{i}"])
+        if W.ndim != len(lead) + 2 or not _fits(W.shape[:len(lead)], lead):
             what = "(M, d_in, d_out)" if lead else "(d_in, d_out)"
             problems.append(f"{net}/W{i}: expected shape {what}, got {W.shape}")
             continue
         want_b = (*lead, 1, W.shape[-1]) if lead else (W.shape[-1],)
-        if b.shape != want_b:
-            problems.append(f"{net}/b{i}: expected shape {want_b}, got {b.shape}")
-        if i > 0 and np.ndim(params[f"W{i - 1}"]) == W.ndim and np.shape(params[f"W{i - 1}"])[-1] != W.shape[-2]:
+        if f"b{i}" in params and not _fits(np.shape(params[f"b{i}"]), want_b):
+            problems.append(f"{net}/b{i}: expected shape {_show(want_b)}, got {np.shape(params[f'b{i}'])}")
+        previous = params.get(f"W{i - 1}")
+        if previous is not None and np.ndim(previous) == W.ndim and np.shape(previous)[-1] != W.shape[-2]:
             problems.append(f"{net}/W{i}: input size {W.shape[-2]} != output size of {net}/W{i - 1}")
-    first, last = np.shape(params.get("W0")), np.shape(params.get(f"W{k - 1}"))
-    if d_in is not None and first[-2:-1] != (d_in,):
-        problems.append(f"{net}/W0: expected input size {d_in}, got shape {first}")
-    if d_out is not None and last[-1:] != (d_out,):
-        problems.append(f"{net}/W{k - 1}: expected output size {d_out}, got shape {last}")
-    for key, size in (("in_mean", first[-2:-1]), ("in_std", first[-2:-1]), ("out_mean", last[-1:]),
-                      ("out_std", last[-1:])):
-        if key not in params:
-            problems.append(f"missing key '{net}/{key}'")
-        elif np.shape(params[key]) != size:
-            problems.append(f"{net}/{key}: expected shape {size}, got {np.shape(params[key])}")
-    for key in ("hidden_activation", "output_activation"):
-        if key not in params:
-            problems.append(f"missing key '{net}/{key}'")
-        elif np.shape(params[key]) != () or str(params[key]) not in ACTIVATIONS:
+    first, last = params.get("W0"), params.get(f"W{k - 1}")
+    if first is not None and d_in is not None and np.shape(first)[-2:-1] != (d_in,):
+        problems.append(f"{net}/W0: expected input size {d_in}, got shape {np.shape(first)}")
+    if last is not None and d_out is not None and np.shape(last)[-1:] != (d_out,):
+        problems.append(f"{net}/W{k - 1}: expected output size {d_out}, got shape {np.shape(last)}")
+    for key, W, axis in (("in_mean", first, -2), ("in_std", first, -2), ("out_mean", last, -1),
+                         ("out_std", last, -1)):
+        if key in params and np.ndim(W) >= 2 and np.shape(params[key]) != (np.shape(W)[axis],):
+            problems.append(f"{net}/{key}: expected shape {(np.shape(W)[axis],)}, got {np.shape(params[key])}")
+    for key in _ACTIVATION_KEYS:
+        if key in params and (np.shape(params[key]) != () or str(params[key]) not in ACTIVATIONS):
             problems.append(f"{net}/{key}: expected a 0-d string in {sorted(ACTIVATIONS)}, got {params[key]!r}")
     return problems
 
@@ -173,9 +229,10 @@ def random_case(
     `hidden` and `activation` apply to all three networks unless overridden per network; `batch` is the
     per-member size b of the model-learning batch. Every normaliser has non-trivial means and stds and
     every bias is non-zero, so a forgotten normalisation or bias shows. gamma, beta, eps_sigma and
-    squash_penalty are drawn from the seed's stream unless given. The policy's output is tanh-scaled (out_mean, out_std:
-    centre and half-range of an action box), model and value outputs are identity. The Adam state is
-    on the policy's keys: parameters = the policy's, with random gradient, moments and step >= 1.
+    squash_penalty are drawn from the seed's stream unless given; giving one changes no other key. The
+    policy's output is tanh-scaled (out_mean, out_std: centre and half-range of an action box), model and
+    value outputs are identity. The Adam state is on the policy's keys: parameters = the policy's, with
+    random gradient, moments and step >= 1.
     """
     for name, value in (("n", n), ("m", m), ("M", M), ("B", B), ("T", T), ("batch", batch)):
         if not isinstance(value, (int, np.integer)) or value < 1:
@@ -197,6 +254,10 @@ def random_case(
     def pick(override, default):
         return default if override is None else override
 
+    def scalar(given: float | None, drawn: float) -> np.ndarray:
+        # drawn even when given, so that fixing one scalar leaves every other draw of the seed's stream as it was
+        return np.array(drawn if given is None else given, dtype=np.float64)
+
     nets = {
         "policy": network((n, *pick(policy_hidden, hidden), m), pick(policy_activation, activation), "tanh",
                           None, 1.0, (0.5, 2.0)),
@@ -211,9 +272,9 @@ def random_case(
     case: Case = {f"{net}/{key}": value for net, params in nets.items() for key, value in params.items()}
     case["s0"] = rng.normal(0.0, 1.0, (B, n))
     case["T"] = np.array(T, dtype=np.int64)
-    case["gamma"] = np.array(rng.uniform(0.8, 0.99) if gamma is None else gamma, dtype=np.float64)
-    case["beta"] = np.array(rng.uniform(0.5, 2.5) if beta is None else beta, dtype=np.float64)
-    case["eps_sigma"] = np.array(10.0 ** rng.uniform(-3, -1) if eps_sigma is None else eps_sigma, dtype=np.float64)
+    case["gamma"] = scalar(gamma, rng.uniform(0.8, 0.99))
+    case["beta"] = scalar(beta, rng.uniform(0.5, 2.5))
+    case["eps_sigma"] = scalar(eps_sigma, 10.0 ** rng.uniform(-3, -1))
     s = rng.normal(0.0, 1.0, (M, batch, n))
     case["batch/s"] = s
     case["batch/a"] = rng.normal(0.0, 1.0, (M, batch, m))
@@ -230,7 +291,6 @@ def random_case(
     case["adam/beta1"] = np.array(rng.uniform(0.8, 0.95))
     case["adam/beta2"] = np.array(rng.uniform(0.95, 0.9999))
     case["adam/eps"] = np.array(10.0 ** rng.uniform(-6, -3))
-    case["squash_penalty"] = np.array(rng.uniform(0.01, 1.0) if squash_penalty is None else squash_penalty,
-                                      dtype=np.float64)
+    case["squash_penalty"] = scalar(squash_penalty, rng.uniform(0.01, 1.0))
     check_case(case)
     return case

@@ -44,11 +44,14 @@ def discrepancies(expected: Mapping[str, np.ndarray], actual: Mapping[str, objec
             scale = 1.0
         else:
             e, a = exp.astype(np.float64), act.astype(np.float64)
+            finite = np.isfinite(e)
             with np.errstate(invalid="ignore", over="ignore"):
                 err = np.abs(a - e)
-            both_nan = np.isnan(e) & np.isnan(a)
-            err = np.where(both_nan, 0.0, np.where(np.isnan(err), np.inf, err))
-            scale = float(np.max(np.abs(np.where(np.isnan(e), 0.0, e)), initial=0.0))
+            # a non-finite expected entry is matched only exactly (same inf, NaN for NaN): an inf in the scale
+            # would make the whole key's tolerance infinite
+            exact = (a == e) | (np.isnan(e) & np.isnan(a))
+            err = np.where(finite, np.where(np.isnan(err), np.inf, err), np.where(exact, 0.0, np.inf))
+            scale = float(np.max(np.abs(e), where=finite, initial=0.0))
         if err.size == 0:
             rows[key] = Discrepancy(key, exp.shape, 0.0, 0.0, 0.0, (), None, None)
             continue
@@ -77,11 +80,13 @@ def compare(
 ) -> None:
     """Raise AssertionError unless every key of `expected` is in `actual` and matches.
 
-    A key matches if its shape and dtype are equal and max |actual - expected| <= atol + rtol * max
-    |expected| (the error relative to the key's scale, so an entry that is ~0 by cancellation does not
-    fail on rounding). NaN where a value is expected fails. The message is a table of the worst entry
-    of each failing key, worst first, followed by missing keys and shape and dtype mismatches by name.
-    Keys of `actual` not in `expected` are ignored.
+    A key matches if its shape and dtype are equal (float64 for evaluate's outputs: an implementation in
+    float32, or JAX without x64, casts its outputs to float64 first) and max |actual - expected| <= atol +
+    rtol * max |expected| over the finite entries of expected (the error relative to the key's scale, so an
+    entry that is ~0 by cancellation does not fail on rounding). A non-finite entry of expected must be
+    matched exactly: the same infinity, and NaN matches NaN; NaN or inf where a number is expected fails.
+    The message is a table of the worst entry of each failing key, worst first, followed by missing keys
+    and shape and dtype mismatches by name. Keys of `actual` not in `expected` are ignored.
     """
     missing = [key for key in expected if key not in actual]
     shapes, dtypes = [], []

@@ -73,9 +73,30 @@ def load(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]
 # --- command line --------------------------------------------------------------------------------------
 def _widths(text: str) -> tuple[int, ...]:
     try:
-        return tuple(int(w) for w in text.split(",") if w.strip())
+        widths = tuple(int(w) for w in text.split(",") if w.strip())
     except ValueError as err:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 32,32, got {text!r}") from err
+    if any(w < 1 for w in widths):
+        raise argparse.ArgumentTypeError(f"expected widths >= 1 such as 32,32, got {text!r}")
+    return widths
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from err
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _load_expected(path: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    # a file without expected/* outputs would compare nothing and pass: refuse it like a wrong format_version
+    case, expected = load(path)
+    if not expected:
+        raise ValueError(f"{path}: no {EXPECTED_PREFIX}* keys, nothing to compare; write it with export")
+    return case, expected
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -88,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out", required=True, help="output .npz path")
     for name, default in (("n", 3), ("m", 2), ("M", 3), ("B", 4), ("T", 3), ("batch", 5)):
-        p.add_argument(f"--{name}", type=int, default=default, help=f"(default {default})")
+        p.add_argument(f"--{name}", type=_positive, default=default, help=f"(default {default})")
     p.add_argument("--hidden", type=_widths, default=(8,), help="hidden widths, comma-separated (default 8)")
     p.add_argument("--activation", default="tanh", choices=sorted(ACTIVATIONS), help="(default tanh)")
     p = sub.add_parser("check", help="compare outputs saved by another implementation with a case's expected")
@@ -113,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "check":
         try:
-            _, expected = load(args.case)
+            _, expected = _load_expected(args.case)
             theirs = load_npz(args.theirs)
         except (OSError, ValueError) as err:
             print(f"error: {err}", file=sys.stderr)
@@ -130,17 +151,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         status = 0
         for path in args.files:
             try:
-                case, expected = load(path)
+                case, expected = _load_expected(path)
+                actual = oracle.evaluate(case)
             except (OSError, ValueError) as err:
                 print(f"error: {err}", file=sys.stderr)
                 status = 2
                 continue
+            unstored = [key for key in actual if key not in expected]
             try:
-                compare(expected, oracle.evaluate(case), rtol=args.rtol)
+                compare(expected, actual, rtol=args.rtol)
+                if unstored:  # OK means every output was verified
+                    raise AssertionError(f"outputs not stored in the file ({len(unstored)}): " + ", ".join(unstored))
                 print(f"OK: {path}")
             except AssertionError as err:
                 print(f"FAIL: {path}\n{err}")
-                status = 1
+                status = max(status, 1)
         return status
     if args.command == "golden":
         for path in oracle.write_golden(args.directory):

@@ -94,6 +94,121 @@ def test_check_case_names_the_problem(mutate, message):
     assert message in str(info.value)
 
 
+@pytest.mark.parametrize(("name", "value"), [("gamma", 0.5), ("beta", 1.0), ("eps_sigma", 0.01),
+                                             ("squash_penalty", 0.0)])
+def test_random_case_fixing_one_scalar_changes_no_other_key(name, value):
+    base, fixed = small_case(5), small_case(5, **{name: value})
+    assert float(fixed[name]) == value and fixed[name].dtype == np.float64
+    assert [k for k in base if not np.array_equal(base[k], fixed[k])] == [name]
+    assert "fixing one changes no other key of the case" in _flat_doc()
+
+
+def _problems(case: oracle.Case) -> list[str]:
+    """check_case's problem lines for `case` ([] if it is valid)."""
+    try:
+        oracle.check_case(case)
+    except ValueError as err:
+        return str(err).splitlines()[1:]
+    return []
+
+
+def test_check_case_names_exactly_the_missing_key():
+    """Drop any one key: the only problem is that key, no shape errors that come from its absence."""
+    case = small_case(0)
+    for key in case:
+        assert _problems({k: v for k, v in case.items() if k != key}) == [f"  missing key {key!r}"], key
+
+
+def _layer_or_adam(key: str) -> bool:
+    # keys whose absence can hide that they were ever there (a net's last layer, a whole adam/* group)
+    name = key.split("/")[-1]
+    layer = name[:1] in ("W", "b") and name[1:].isdigit() and name[1:] != "0"
+    return layer or (key.startswith("adam/") and key.count("/") == 2)
+
+
+@given(data=st.data())
+def test_check_case_names_every_missing_key_first_and_nothing_else(data):
+    case = small_case(data.draw(st.integers(0, 3)), hidden=(4, 3))
+    pool = [k for k in case if not _layer_or_adam(k)]
+    dropped = data.draw(st.lists(st.sampled_from(pool), min_size=1, unique=True))
+    problems = _problems({k: v for k, v in case.items() if k not in dropped})
+    assert sorted(problems) == sorted(f"  missing key {k!r}" for k in dropped)
+
+
+def test_check_case_names_a_dropped_last_layer_and_adam_group():
+    case = small_case(0)  # policy W0, b0, W1, b1
+    assert _problems({k: v for k, v in case.items() if k != "policy/W1"}) == ["  missing key 'policy/W1'"]
+    no_params = {k: v for k, v in case.items() if not k.startswith("adam/param/")}
+    assert _problems(no_params) == [f"  missing key 'adam/param/{k}'" for k in ("W0", "b0", "W1", "b1")]
+    no_adam = {k: v for k, v in case.items() if not k.startswith(("adam/param/", "adam/grad/", "adam/m/", "adam/v/"))}
+    assert len(_problems(no_adam)) == 1 and "at least one parameter" in _problems(no_adam)[0]
+    missing_first = {**case, "gamma": np.array([0.9])}
+    del missing_first["s0"]
+    gamma = "  gamma: expected a 0-d float64 array, got shape (1,) float64"
+    assert _problems(missing_first) == ["  missing key 's0'", gamma]  # missing keys first
+
+
+@pytest.mark.parametrize("key", ["s0", "gamma", "beta", "policy/W0", "model/b1", "value/in_mean", "batch/r",
+                                 "adam/grad/W0", "adam/lr", "squash_penalty"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_check_case_rejects_non_finite_inputs(key, bad):
+    case = small_case(0)
+    value = case[key].copy()
+    value[(0,) * value.ndim] = bad
+    case[key] = value
+    assert _problems(case) == [f"  {key}: expected finite values, got {bad}" + (" at index " + str((0,) * value.ndim)
+                                                                                  if value.ndim else "")]
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("eps_sigma", 0.0, "eps_sigma: expected a value > 0, got 0.0"),
+        ("eps_sigma", -1.0, "eps_sigma: expected a value > 0, got -1.0"),
+        ("squash_penalty", -0.5, "squash_penalty: expected a value >= 0, got -0.5"),
+        ("T", 0, "T: expected an integer >= 1, got 0"),
+        ("adam/step", -1, "adam/step: expected an integer >= 0, got -1"),
+        ("adam/step", 2.0, "adam/step: expected a 0-d integer array, got shape () float64"),
+        ("policy/in_std", np.array([1.0, 0.0, 2.0]), "policy/in_std: expected every entry > 0, got 0.0 at index (1,)"),
+        ("model/out_std", -np.ones(4), "model/out_std: expected every entry > 0, got -1.0 at index (0,)"),
+        ("value/out_std", np.zeros(1), "value/out_std: expected every entry > 0, got 0.0 at index (0,)"),
+        ("value/in_std", np.array([1.0, 1.0, -3.0]), "value/in_std: expected every entry > 0, got -3.0 at index (2,)"),
+        ("adam/v/b0", -np.ones(5), "adam/v/b0: expected every entry >= 0, got -1.0 at index (0,)"),
+    ],
+)
+def test_check_case_enforces_the_documented_ranges(key, value, message):
+    case = small_case(0)
+    case[key] = np.asarray(value)
+    assert _problems(case) == [f"  {message}"]
+
+
+def test_check_case_accepts_the_ranges_boundaries():
+    case = small_case(0)
+    case.update({"adam/step": np.array(0), "squash_penalty": np.array(0.0), "adam/v/W0": np.zeros((3, 5))})
+    oracle.evaluate(case)
+
+
+@pytest.mark.parametrize(
+    ("key", "convert", "message"),
+    [
+        ("policy/W0", lambda v: np.round(v * 3).astype(np.int64), "policy/W0: expected float64, got int64"),
+        ("s0", lambda v: v.astype(np.complex128), "s0: expected float64, got complex128"),
+        ("batch/r", lambda v: v > 0, "batch/r: expected float64, got bool"),
+        ("adam/m/W0", lambda v: v.astype(np.float32), "adam/m/W0: expected float64, got float32"),
+        ("squash_penalty", lambda v: np.array("x"), "squash_penalty: expected a 0-d float64 array, got shape () <U1"),
+        ("gamma", lambda v: v.astype(np.float32), "gamma: expected a 0-d float64 array, got shape () float32"),
+        ("beta", lambda v: np.array(1), "beta: expected a 0-d float64 array, got shape () int64"),
+        ("T", lambda v: np.array("3"), "T: expected a 0-d integer array, got shape () <U1"),
+    ],
+)
+def test_check_case_rejects_other_dtypes_once(key, convert, message):
+    case = small_case(0)
+    case[key] = convert(case[key])
+    assert _problems(case) == [f"  {message}"]
+    with pytest.raises(ValueError, match="invalid oracle case"):
+        oracle.evaluate(case)
+
+
 # --- evaluate -------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("sizes", [{"M": 1, "T": 1, "B": 1}, {"M": 4, "T": 3, "B": 2, "hidden": (3, 4)}])
 def test_evaluate_keys_shapes_dtypes(sizes):
@@ -284,6 +399,62 @@ def test_compare_fails_on_nan_and_reports_worst_first():
     assert oracle.discrepancies(expected, actual)["b"].index == (0, 1)
 
 
+@pytest.mark.parametrize(
+    ("expected", "actual", "passes"),
+    [
+        ([np.inf, 1.0], [np.inf, 1.0], True),
+        ([-np.inf, 2.0], [-np.inf, 2.0 * (1 + 1e-12)], True),  # scale 2 from the finite entries
+        ([np.nan, 1.0], [np.nan, 1.0], True),  # NaN matches NaN
+        ([np.inf, 1.0], [-np.inf, 1.0], False),
+        ([np.inf, 1.0], [1e308, 1.0], False),
+        ([np.inf, 1.0], [np.inf, 7.0], False),
+        ([np.inf, 1.0], [np.nan, 1.0], False),
+        ([np.nan, 1.0], [np.inf, 1.0], False),
+        ([np.nan, 1.0], [0.0, 1.0], False),
+        ([1.0, 2.0], [1.0, np.nan], False),
+        ([1.0, 2.0], [np.inf, 2.0], False),
+    ],
+)
+def test_compare_matches_non_finite_expected_entries_exactly(expected, actual, passes):
+    exp, act = {"k": np.array(expected)}, {"k": np.array(actual)}
+    if passes:
+        oracle.compare(exp, act)
+    else:
+        with pytest.raises(AssertionError, match="1 of 1 keys differ"):
+            oracle.compare(exp, act)
+
+
+@given(data=st.data())
+def test_compare_scale_ignores_non_finite_entries(data):
+    """Next to any inf/NaN entries, a finite entry off by 1e-6 of the finite scale fails, one within rtol passes."""
+    size = data.draw(st.integers(2, 6))
+    values = np.array(data.draw(st.lists(st.floats(-1e3, 1e3), min_size=size, max_size=size)))
+    special = data.draw(st.lists(st.sampled_from([np.inf, -np.inf, np.nan]), min_size=1, max_size=size - 1))
+    expected = values.copy()
+    expected[:len(special)] = special
+    scale = np.abs(expected[len(special):]).max()
+    i = data.draw(st.integers(len(special), size - 1))
+    near, far = expected.copy(), expected.copy()
+    near[i] += 0.5e-10 * scale
+    far[i] += 1e-6 * max(scale, 1.0)
+    oracle.compare({"k": expected}, {"k": near})
+    with pytest.raises(AssertionError):
+        oracle.compare({"k": expected}, {"k": far}, atol=0.0)
+
+
+def test_compare_requires_float64_and_the_doc_says_to_cast():
+    expected = oracle.evaluate(small_case(0))
+    float32 = {k: v.astype(np.float32) for k, v in expected.items()}
+    with pytest.raises(AssertionError, match="dtype mismatches"):
+        oracle.compare(expected, float32, rtol=1e-3)
+    oracle.compare(expected, {k: np.asarray(v, dtype=np.float64) for k, v in float32.items()}, rtol=1e-5)
+    assert "casts its outputs to float64" in " ".join(oracle.compare.__doc__.split())
+    doc = _flat_doc()
+    assert "casts its outputs to float64 before `compare`" in doc
+    assert "oracle.compare(expected, {k: np.asarray(v, dtype=np.float64) for k, v in ours.items()})" in doc
+    assert "# float32 or JAX without x64: cast to float64 first" in doc
+
+
 # --- files and the command line ---------------------------------------------------------------------------
 def test_export_and_load_round_trip(tmp_path):
     case = small_case(9)
@@ -334,6 +505,33 @@ def test_cli_runs_as_a_module(tmp_path):
     assert out.exists() and f"format_version {oracle.FORMAT_VERSION}" in result.stdout
 
 
+def test_cli_check_and_verify_refuse_a_file_without_expected_outputs(tmp_path, capsys):
+    case_path, bare, theirs = tmp_path / "case.npz", tmp_path / "bare.npz", tmp_path / "theirs.npz"
+    case = small_case(1)
+    oracle.export(case_path, case)
+    oracle.save_npz(bare, {**case, "format_version": np.array(oracle.FORMAT_VERSION, dtype=np.int64)})
+    np.savez(theirs, **oracle.evaluate(case))
+    assert oracle.main(["check", str(bare), str(theirs)]) == 2
+    assert oracle.main(["verify", str(bare)]) == 2
+    out, err = capsys.readouterr()
+    assert "OK" not in out and err.count("no expected/* keys, nothing to compare") == 2
+    _, expected = oracle.load(case_path)
+    oracle.save_npz(bare, {**case, **{f"expected/{k}": v for k, v in expected.items() if k != "J"},
+                           "format_version": np.array(oracle.FORMAT_VERSION, dtype=np.int64)})
+    assert oracle.main(["verify", str(bare), str(case_path)]) == 1
+    out = capsys.readouterr().out
+    assert f"FAIL: {bare}" in out and "outputs not stored in the file (1): J" in out and f"OK: {case_path}" in out
+
+
+@pytest.mark.parametrize("option", [["--hidden", "0"], ["--hidden", "8,0"], ["--T", "0"], ["--M", "-1"],
+                                    ["--batch", "0"], ["--n", "x"]])
+def test_cli_export_rejects_sizes_below_one(tmp_path, capsys, option):
+    with pytest.raises(SystemExit) as info:
+        oracle.main(["export", "--seed", "0", "--out", str(tmp_path / "c.npz"), *option])
+    assert info.value.code == 2 and f"argument {option[0]}" in capsys.readouterr().err
+    assert not (tmp_path / "c.npz").exists()
+
+
 # --- golden cases -----------------------------------------------------------------------------------------
 def test_golden_files_are_the_golden_cases():
     assert sorted(p.stem for p in GOLDEN.glob("*.npz")) == sorted(oracle.GOLDEN_CASES)
@@ -370,6 +568,15 @@ def test_write_golden_is_deterministic(tmp_path):
     assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
 
 
+@pytest.mark.parametrize("name", sorted(oracle.GOLDEN_CASES))
+def test_golden_files_hold_random_case_of_golden_cases(name):
+    """The golden cases are random_case(**GOLDEN_CASES[name]) bit for bit (no scalar is fixed there)."""
+    case, _ = oracle.load(GOLDEN / f"{name}.npz")
+    made = oracle.random_case(**oracle.GOLDEN_CASES[name])
+    assert list(case) == list(made)
+    assert all(case[k].dtype == made[k].dtype and np.array_equal(case[k], made[k]) for k in made)
+
+
 # --- documentation ----------------------------------------------------------------------------------------
 def _doc() -> str:
     readme = (ROOT / "README.md").read_text()
@@ -388,6 +595,56 @@ def test_doc_mirrors_every_case_and_output_key():
     assert f"format_version = {oracle.FORMAT_VERSION}" in doc
     for phrase in ("sqrt(var + eps_sigma)", "in_std", "tanh", "gamma^T", "python -m dove_ref.oracle golden"):
         assert phrase in doc
+
+
+def _flat_doc() -> str:
+    """The oracle section with every run of whitespace as one space (phrases across line breaks)."""
+    return " ".join(_doc().split())
+
+
+def test_doc_example_table_is_what_compare_prints():
+    """The README's example mismatch, rebuilt as its text describes, prints exactly the README's lines."""
+    expected = oracle.evaluate(oracle.random_case(0))
+    actual = dict(expected)
+    actual["dJ/policy/W0"] = expected["dJ/policy/W0"].copy()
+    actual["dJ/policy/W0"][1, 3] *= 1.01
+    actual["dJ/s0"] = expected["dJ/s0"].copy()
+    actual["dJ/s0"][2, 0] += 3e-9 * np.abs(expected["dJ/s0"]).max()
+    del actual["J"]
+    actual["eta"], actual["mu"] = expected["eta"].T, expected["mu"].astype(np.float32)
+    with pytest.raises(AssertionError) as info:
+        oracle.compare(expected, actual)
+    lines = str(info.value).splitlines()
+    assert lines[0].startswith(f"oracle mismatch: 5 of {len(expected)} keys differ")
+    doc = _doc()
+    absent = [line for line in lines if line and f"    {line}\n" not in doc]
+    assert not absent, f"the README's example table is stale: {absent}"
+
+
+def test_doc_describes_discrepancies_and_format_table_as_they_are():
+    expected = oracle.evaluate(small_case(0))
+    actual = {**{k: v for k, v in expected.items() if k != "J"}, "mu": expected["mu"][:1],
+              "eta": expected["eta"] * 1.5}
+    rows = oracle.discrepancies(expected, actual)
+    assert "J" not in rows and "mu" not in rows and rows["eta"].max_rel == pytest.approx(0.5)
+    doc = _flat_doc()
+    assert "missing keys and shape or dtype mismatches have no row" in doc
+    snippet = "print(oracle.format_table(list(oracle.discrepancies(expected, actual).values())))"
+    assert f"`{snippet}`" in doc
+    table = oracle.format_table(list(rows.values()))
+    assert isinstance(table, str) and table.splitlines()[0].startswith("key") and "eta" in table
+
+
+def test_doc_states_the_cli_exit_codes():
+    doc = _flat_doc()
+    assert "exits 1 if anything differs" in doc and "exits 1 if any file fails" in doc
+    assert "Both exit 2" in doc and "holds no `expected/*` keys" in doc
+
+
+def test_doc_says_regenerated_golden_files_are_byte_identical_only_where_they_were_made():
+    doc = _flat_doc()  # another BLAS changes last bits (the golden test's warning): not a reason to commit
+    assert "byte-identical on the machine that made them" in doc and "within `verify`'s default `--rtol 1e-13`" in doc
+    assert "do not commit regenerated files unless the mathematics changed" in doc
 
 
 # --- the independent PyTorch implementation ---------------------------------------------------------------
