@@ -3,7 +3,8 @@
 A checkpoint holds everything that the rest of a run depends on: the three networks (keys as in the
 oracle, `policy/W0`, `model/in_std`, ...), the three Adam states (`opt/{net}/m/{key}`, `.../v/...`,
 `opt/{net}/step`), memory (`memory/s`, ...), the state of every RNG stream (`rng/{name}`, JSON), the
-episode counter and the Config (JSON). A run resumed from it gives the same numbers, bit for bit, as
+episode counter and the Config (JSON), and the name of the task it is a run of (`task`, written by
+`runs`; absent in older checkpoints). A run resumed from it gives the same numbers, bit for bit, as
 the run that was not interrupted.
 """
 
@@ -74,12 +75,14 @@ def restore_agent(
     return agent
 
 
-def save_checkpoint(agent: DOVE, path: str | Path) -> None:
-    """Write the agent's state to `path` atomically (a crash leaves the old checkpoint intact)."""
+def save_checkpoint(agent: DOVE, path: str | Path, task: str | None = None) -> None:
+    """Write the agent's state to `path` atomically (a crash leaves the old checkpoint intact); `task`,
+    the name of the run's task, ties the checkpoint to it (see `checkpoint_header`)."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
+    extra = {} if task is None else {"task": np.array(task)}
     with open(tmp, "wb") as f:
-        np.savez(f, **agent_state(agent))
+        np.savez(f, **agent_state(agent), **extra)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
@@ -92,3 +95,11 @@ def load_checkpoint(
     """Restore an agent saved by `save_checkpoint` (see `restore_agent` for `project_states`)."""
     with np.load(path, allow_pickle=False) as data:
         return restore_agent({k: data[k] for k in data.files}, observation_space, action_space, project_states)
+
+
+def checkpoint_header(path: str | Path) -> tuple[str | None, Config, int]:
+    """(task name or None if not saved, Config, episodes done) of a checkpoint, without restoring the agent
+    (np.load reads only the members asked for)."""
+    with np.load(path, allow_pickle=False) as data:
+        task = str(data["task"]) if "task" in data.files else None
+        return task, Config.from_dict(json.loads(str(data["config"]))), int(data["episode"])

@@ -4,6 +4,9 @@ matplotlib is an optional extra (`pip install -e ".[plot]"`), imported only when
 
     python -m dove_ref.plots runs/sparse_pendulum-dove-seed0      # figures of one run
     python -m dove_ref.plots --sweep runs/sweep-sparse_pendulum   # learning curves of a sweep
+
+A sweep's curves are those of the runs its summary.json lists: the runs of the latest sweep command in
+that directory, the same runs as its tables.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dove_ref.runs import run_metric
+from dove_ref.run_files import read_records, run_metric, sweep_run_dir
 
 MAP_TITLES = {
     "reward_mean": "learned reward, mean over particles",
@@ -35,6 +38,12 @@ def _pyplot():
     except ImportError as err:
         raise ImportError('figures need matplotlib: pip install -e ".[plot]"') from err
     return plt
+
+
+def require_matplotlib() -> None:
+    """ImportError (with the install command) unless figures can be drawn: checked before a run with
+    --plot starts training, not after it."""
+    _pyplot()
 
 
 def _load_maps(path: Path) -> dict[str, np.ndarray]:
@@ -76,7 +85,9 @@ def plot_learning(records: list[dict], path: Path, title: str) -> Path:
 def plot_run(run_dir: Path) -> list[Path]:
     """Figure 1's panels for one run directory; returns the files written."""
     run_dir = Path(run_dir)
-    records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    if not (run_dir / "metrics.jsonl").exists():
+        raise ValueError(f"{run_dir}: no metrics.jsonl; expected a run directory")
+    records = read_records(run_dir)
     written = [plot_learning(records, run_dir / "learning_curve.png", run_dir.name)]
     map_files = sorted((run_dir / "maps").glob("ep*.npz"))
     if not map_files:
@@ -98,15 +109,29 @@ def plot_run(run_dir: Path) -> list[Path]:
     return written
 
 
+def sweep_summaries(sweep_dir: Path) -> list[dict]:
+    """The run summaries in sweep_dir/summary.json (the latest sweep command's runs); ValueError if
+    sweep_dir is not a sweep's directory or lists no run."""
+    path = Path(sweep_dir) / "summary.json"
+    if not path.exists():
+        raise ValueError(f"{sweep_dir}: no summary.json; expected the --out directory of a sweep")
+    summaries = json.loads(path.read_text())
+    if not isinstance(summaries, list) or not summaries:
+        raise ValueError(f"{path}: expected a sweep's list of run summaries, got "
+                         f"{'a single run' if isinstance(summaries, dict) else 'no runs'} (plot a run without --sweep)")
+    return summaries
+
+
 def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
-    """Figure 2-style curves: per variant, the mean over seeds of `metric` (a key of the runs' records,
-    e.g. return, goal_steps, mean_x_velocity) per episode, +- one std."""
-    plt = _pyplot()
+    """Figure 2-style curves of the runs in sweep_dir/summary.json (`sweep_summaries`): per variant, the
+    mean over seeds of `metric` (a key of the runs' records, e.g. return, goal_steps, mean_x_velocity) per
+    episode, +- one std."""
     sweep_dir = Path(sweep_dir)
     curves: dict[str, list[list[float]]] = {}
-    for summary_path in sorted(sweep_dir.glob("*/summary.json")):
-        summary = json.loads(summary_path.read_text())
-        curves.setdefault(summary["variant"], []).append(run_metric(summary_path.parent, metric))
+    for summary in sweep_summaries(sweep_dir):
+        run_dir = sweep_run_dir(sweep_dir, summary["variant"], summary["seed"])
+        curves.setdefault(summary["variant"], []).append(run_metric(run_dir, metric))
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for variant, runs in sorted(curves.items()):
         length = max(len(r) for r in runs)  # a run stopped early (diverged) leaves NaN after its last episode
@@ -131,7 +156,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--metric", default="return",
                         help="sweep metric: a key of the runs' records (return, goal_steps, mean_x_velocity, ...)")
     args = parser.parse_args(argv)
-    paths = [plot_sweep(args.directory, args.metric)] if args.sweep else plot_run(args.directory)
+    if not args.directory.is_dir():
+        parser.error(f"{args.directory}: no such directory")
+    try:
+        paths = [plot_sweep(args.directory, args.metric)] if args.sweep else plot_run(args.directory)
+    except (ValueError, ImportError) as err:
+        parser.error(str(err))
     for path in paths:
         print(path)
 

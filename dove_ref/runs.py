@@ -2,14 +2,15 @@
 
 An example is a `Task` (an env id and the Config defaults that solve it) handed to `main`. A run writes
 
-    DIR/config.json      the full Config
+    DIR/config.json      the full Config (strict JSON, inf as "inf")
     DIR/metrics.jsonl    one JSON object per episode (episode is 1-based)
-    DIR/summary.json     first_reward_episode, returns, goal_steps, ...
+    DIR/summary.json     first_reward_episode, returns, goal_steps, ...; after every episode and at the end
     DIR/checkpoint.npz   the agent after the last finished episode (atomic; `--resume` continues it)
     DIR/maps/epNNN.npz   for tasks with a 2-d state plane: the Figure 1 maps after each episode
     DIR/*.png            with --plot
 
-and prints one `key=value` line per episode.
+and prints one `key=value` line per episode. A fresh run refuses a directory that holds a run unless
+told to overwrite it (run_files.check_run_dir).
 """
 
 from __future__ import annotations
@@ -29,8 +30,21 @@ from dove_ref.agent import DOVE
 from dove_ref.blocks import set_threads
 from dove_ref.checkpoint import load_checkpoint, save_checkpoint
 from dove_ref.checks import DivergenceError
-from dove_ref.config import Config, field_docs
+from dove_ref.config import Config
+from dove_ref.flags import add_config_flags, positive_int
 from dove_ref.maps import Plane, plane_maps
+from dove_ref.run_files import (
+    check_run_dir,
+    clear_run,
+    config_to_json,
+    read_records,
+    read_summary,
+    run_metric,
+    write_json,
+)
+
+__all__ = ["VARIANTS", "Task", "build_parser", "check_variants", "config_from_args", "keep_freed_memory", "main", "run",
+           "run_metric"]
 
 VARIANTS: dict[str, dict[str, object]] = {
     "dove": {},
@@ -55,6 +69,9 @@ class Task:
     """Numeric `info` entries whose episode mean goes into each record (as mean_<key>)."""
     project_states: Callable[[np.ndarray], np.ndarray] | None = None
     """Maps initial conditions onto valid observations (DOVE's `project_states`), or None."""
+    goal: bool = True
+    """Whether the env has a goal region (info["in_goal"]): only then do runs and sweeps print when the
+    reward was first found and the goal steps."""
 
     def make_env(self):
         import dove_envs  # noqa: F401  (registers the dove_envs/* ids)
@@ -63,67 +80,59 @@ class Task:
         return gymnasium.make(self.env_id, **dict(self.env_kwargs))
 
 
-def _parse_widths(text: str) -> tuple[int, ...]:
-    return tuple(int(w) for w in text.split(",") if w)
-
-
-def _parse_bool(text: str) -> bool:
-    # argparse's type=bool would read "False" as True
-    if text.lower() not in ("true", "false"):
-        raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
-    return text.lower() == "true"
-
-
-def _positive_int(text: str) -> int:
-    if not (text.isdigit() and int(text) >= 1):
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return int(text)
-
-
-def flag_type(default: object) -> Callable[[str], object]:
-    """How a Config field's command-line value is read (`--FIELD` here, `--set FIELD=` in a sweep),
-    from the field's default: widths as 200,200, booleans as true/false, numbers by their type."""
-    if isinstance(default, tuple):
-        return _parse_widths
-    if isinstance(default, bool):
-        return _parse_bool
-    return int if default is None else type(default)
-
-
 def build_parser(task: Task) -> argparse.ArgumentParser:
-    """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, --quiet,
-    --elementwise-threads, and every Config field."""
+    """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, --overwrite, --quiet,
+    --elementwise-threads, and every Config field (flags.add_config_flags)."""
     parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove",
                         help="dove (M particles, beta > 0), dve (beta = 0) or single (M = 1, beta = 0)")
-    parser.add_argument("--episodes", type=int, dest="K", help="episodes to run (Config.K)")
-    parser.add_argument("--out", type=Path, help="run directory (default: runs/<task>-<variant>-...-seed<seed>)")
+    parser.add_argument("--episodes", type=positive_int, dest="K", metavar="K", default=argparse.SUPPRESS,
+                        help=f"episodes to run (Config.K; default {task.config.K}); with --resume, the episodes the "
+                             f"run goes on to, also without this flag ({task.config.K})")
+    parser.add_argument("--out", type=Path,
+                        help="run directory (default runs/<task>-<variant>[-beta<b>][-M<M>]-seed<seed>: the name "
+                             "holds beta and M only where they differ from the variant's and no other flag, so a "
+                             "run there with other flags is refused; see --resume and --overwrite)")
     parser.add_argument("--plot", action="store_true", help="write PNG figures (needs the 'plot' extra)")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out from its checkpoint to --episodes (default the task's K); "
+                             "the other flags must be the run's; an error if --out holds no checkpoint")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace a run already in --out (its files are removed first); without it, a run "
+                             "that is not --resume refuses a directory that holds one")
     parser.add_argument("--quiet", action="store_true", help="no per-episode lines")
-    parser.add_argument("--elementwise-threads", type=_positive_int, default=1, metavar="N",
+    parser.add_argument("--elementwise-threads", type=positive_int, default=1, metavar="N",
                         help="share the networks' elementwise work among N threads (same numbers; see "
                              "dove_ref.blocks: faster only with OPENBLAS_THREAD_TIMEOUT=14 in the environment)")
-    docs = field_docs()
-    for field in dataclasses.fields(Config):
-        if field.name == "K":
-            continue
-        default = getattr(task.config, field.name)
-        doc = docs[field.name].replace("%", "%%")  # argparse formats help strings with %
-        parser.add_argument(f"--{field.name}", type=flag_type(default), help=f"{doc} (default {default})")
+    add_config_flags(parser, task.config, skip=("K",))
     return parser
 
 
+def check_variants(variants: list[str], overrides: dict) -> None:
+    """ValueError if an override makes a run other than its variant's name says: dve and single fix beta = 0
+    (single also M = 1), and dove is optimistic (beta > 0) with an ensemble (M > 1). dove's own beta and M
+    may change (`--variants dove --set beta=2.0`, `--variant dove --beta 2`), as may dve's M."""
+    for v in variants:
+        fixed = {k: VARIANTS[v][k] for k in overrides if k in VARIANTS[v] and overrides[k] != VARIANTS[v][k]}
+        if fixed:
+            raise ValueError(f"{' '.join(f'{k}={overrides[k]}' for k in fixed)}: the variant {v} has "
+                             f"{', '.join(f'{k} = {value}' for k, value in fixed.items())}")
+        if (v == "dove" and overrides.get("beta") == 0.0) or (v != "single" and overrides.get("M", 2) < 2):
+            raise ValueError(f"beta/M: {v} with beta = {overrides.get('beta')} and M = {overrides.get('M')} "
+                             "is another variant (dove: beta > 0, M > 1; dve: beta 0, M > 1; single: M 1, beta 0)")
+
+
 def config_from_args(task: Task, args: argparse.Namespace) -> Config:
-    """Task defaults, then the variant's overrides, then explicit flags."""
+    """Task defaults, then the variant's overrides, then the flags given (flags not given are not in `args`)."""
     values = dataclasses.asdict(task.config)
-    values.update(VARIANTS[args.variant])
-    values.update({k: v for k, v in vars(args).items() if k in values and v is not None})
-    return Config(**values)
+    given = {k: v for k, v in vars(args).items() if k in values}
+    check_variants([args.variant], given)
+    return Config(**{**values, **VARIANTS[args.variant], **given})
 
 
 def default_run_dir(task: Task, variant: str, cfg: Config) -> Path:
-    """runs/<task>-<variant>[-beta<b>-M<M>]-seed<seed>: the name says what ran."""
+    """runs/<task>-<variant>[-beta<b>][-M<M>]-seed<seed>: the variant, the seed, and beta and M where they
+    differ from the variant's; no other field (a run with other flags there is refused, check_run_dir)."""
     base = Config(**{**dataclasses.asdict(task.config), **VARIANTS[variant], "seed": cfg.seed})
     extra = "".join(f"-{k}{getattr(cfg, k):g}" for k in ("beta", "M") if getattr(cfg, k) != getattr(base, k))
     return Path("runs") / f"{task.name}-{variant}{extra}-seed{cfg.seed}"
@@ -134,6 +143,15 @@ def format_record(record: dict) -> str:
     return " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items())
 
 
+def outcome(task: Task, summary: dict) -> str:
+    """What a run found, as `key=value`s: when it first found the reward and its last episode's goal steps
+    for a task with a goal, its last return for one without."""
+    if task.goal:
+        final = summary["goal_steps"][-1] if summary["goal_steps"] else None
+        return f"first_reward_episode={summary['first_reward_episode']} final_goal_steps={final}"
+    return f"final_return={summary['returns'][-1] if summary['returns'] else None}"
+
+
 def _progress(phase: str, done: int, total: int) -> None:
     if sys.stderr.isatty():
         sys.stderr.write(f"\r  {phase} {done}/{total}   ")
@@ -142,9 +160,9 @@ def _progress(phase: str, done: int, total: int) -> None:
 
 def summarize(task: Task, variant: str, cfg: Config, records: list[dict], seconds: float,
               stopped: str | None = None) -> dict:
-    """summary.json: first_reward_episode (first with any goal step, or None), returns, goal_steps, and
-    `stopped`: None, or the DivergenceError that ended the run (a stopped run counts as finished: run
-    again, it would diverge again, bit for bit)."""
+    """summary.json: first_reward_episode (first with any goal step, or None), returns, goal_steps, the
+    seconds of every session of the run, and `stopped`: None, or the DivergenceError that ended the run (a
+    stopped run counts as finished: run again, it would diverge again, bit for bit)."""
     goal = [r["goal_steps"] for r in records]
     return {
         "task": task.name, "env_id": task.env_id, "variant": variant, "seed": cfg.seed, "episodes": len(records),
@@ -155,29 +173,38 @@ def summarize(task: Task, variant: str, cfg: Config, records: list[dict], second
 
 
 def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool = False,
-        resume: bool = False, quiet: bool = False) -> dict:
-    """Train DOVE on the task for cfg.K episodes, writing the run directory. Returns the summary."""
+        resume: bool = False, overwrite: bool = False, quiet: bool = False) -> dict:
+    """Train DOVE on the task for cfg.K episodes, writing the run directory. Returns the summary.
+
+    `resume` continues the run in `out` (ValueError if it has no checkpoint, is another task's or another
+    Config's but for K, or has more than cfg.K episodes); otherwise `out` must hold no run, or `overwrite`
+    removes the one there first (run_files.check_run_dir)."""
+    check_run_dir(task.name, cfg, out, resume=resume, overwrite=overwrite)
     env = task.make_env()
     out.mkdir(parents=True, exist_ok=True)
     metrics_path, checkpoint_path = out / "metrics.jsonl", out / "checkpoint.npz"
     records: list[dict] = []
-    if resume and checkpoint_path.exists():
+    earlier = 0.0  # seconds of the run's earlier sessions
+    if resume:
         agent = load_checkpoint(checkpoint_path, env.observation_space, env.action_space, task.project_states)
-        if dataclasses.replace(agent.config, K=cfg.K) != cfg:
-            raise ValueError(f"--resume: the flags differ from the Config of the run in {out}; only --episodes may")
         agent.config = cfg
-        lines = metrics_path.read_text().splitlines() if metrics_path.exists() else []
-        records = [json.loads(line) for line in lines[: agent.episode]]
+        records = read_records(out)[: agent.episode]  # a line past the checkpoint is an unfinished episode's
+        saved = read_summary(out)
+        # the summary's seconds include the maps and checkpoints; without one in step with the checkpoint (stopped
+        # between the two writes, or an older run, whose summary was written at the end only), the episodes' own
+        earlier = saved["seconds"] if saved and saved["episodes"] == len(records) else sum(
+            r["seconds"] for r in records)
     else:
+        clear_run(out)  # empty unless `overwrite` (check_run_dir)
         agent = DOVE(env.observation_space, env.action_space, cfg, project_states=task.project_states)
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    write_json(out / "config.json", config_to_json(cfg))
     metrics_path.write_text("".join(json.dumps(r) + "\n" for r in records))
     if task.plane is not None and not (out / "maps" / "ep000.npz").exists():
         (out / "maps").mkdir(exist_ok=True)
         np.savez(out / "maps" / "ep000.npz", **plane_maps(agent, task.plane))  # before any training
     if not quiet:
         print(f"# {task.env_id} variant={variant} seed={cfg.seed} M={cfg.M} beta={cfg.beta} out={out}", flush=True)
-    start = time.perf_counter() - sum(r["seconds"] for r in records)
+    start = time.perf_counter()
 
     def on_episode(record: dict) -> None:
         records.append(record)
@@ -185,7 +212,9 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
             f.write(json.dumps(record) + "\n")
         if task.plane is not None:
             np.savez(out / "maps" / f"ep{record['episode']:03d}.npz", **plane_maps(agent, task.plane))
-        save_checkpoint(agent, checkpoint_path)
+        save_checkpoint(agent, checkpoint_path, task=task.name)
+        seconds = earlier + time.perf_counter() - start
+        write_json(out / "summary.json", summarize(task, variant, cfg, records, seconds))
         if not quiet:
             sys.stderr.write("\r" if sys.stderr.isatty() else "")
             print(format_record(record), flush=True)
@@ -199,8 +228,8 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
         stopped = str(err)
         if not quiet:
             print(f"# stopped: {stopped}", flush=True)
-    summary = summarize(task, variant, cfg, records, time.perf_counter() - start, stopped)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    summary = summarize(task, variant, cfg, records, earlier + time.perf_counter() - start, stopped)
+    write_json(out / "summary.json", summary)
     if plot:
         from dove_ref.plots import plot_run
 
@@ -209,15 +238,6 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
                 print(f"# wrote {path}")
     env.close()
     return summary
-
-
-def run_metric(run_dir: Path, metric: str) -> list[float]:
-    """`metric` in every episode of the run in `run_dir`: one key of its metrics.jsonl records."""
-    lines = (Path(run_dir) / "metrics.jsonl").read_text().splitlines()
-    rows = [json.loads(line) for line in lines]
-    if rows and metric not in rows[0]:
-        raise ValueError(f"metric {metric!r} is not in the records of {run_dir}; expected one of {sorted(rows[0])}")
-    return [float(row[metric]) for row in rows]
 
 
 def keep_freed_memory() -> bool:
@@ -243,17 +263,27 @@ def keep_freed_memory() -> bool:
 
 def main(task: Task, argv: list[str] | None = None) -> dict:
     """Parse the command line and run; the body of every example script (it keeps freed memory in the
-    process, see `keep_freed_memory`, and sets `blocks.set_threads` from --elementwise-threads)."""
-    args = build_parser(task).parse_args(argv)
+    process, see `keep_freed_memory`, and sets `blocks.set_threads` from --elementwise-threads). Bad flags,
+    a run directory the run may not write and a missing matplotlib for --plot are argparse errors, before
+    any training."""
+    parser = build_parser(task)
+    args = parser.parse_args(argv)
+    try:
+        cfg = config_from_args(task, args)
+        out = args.out or default_run_dir(task, args.variant, cfg)
+        check_run_dir(task.name, cfg, out, resume=args.resume, overwrite=args.overwrite)
+        if args.plot:
+            from dove_ref.plots import require_matplotlib
+
+            require_matplotlib()
+    except (ValueError, ImportError) as err:
+        parser.error(str(err))
     keep_freed_memory()
     set_threads(args.elementwise_threads)
-    cfg = config_from_args(task, args)
-    out = args.out or default_run_dir(task, args.variant, cfg)
-    summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume, quiet=args.quiet)
+    summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume,
+                  overwrite=args.overwrite, quiet=args.quiet)
     if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
         raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)
     if not args.quiet:
-        print(f"# first_reward_episode={summary['first_reward_episode']} "
-              f"final_goal_steps={summary['goal_steps'][-1] if summary['goal_steps'] else None} "
-              f"seconds={summary['seconds']:.1f}")
+        print(f"# {outcome(task, summary)} seconds={summary['seconds']:.1f}")
     return summary

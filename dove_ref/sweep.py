@@ -5,16 +5,18 @@
 
 Each (variant, seed) is an ordinary run (`runs.run`) in its own process, writing
 `OUT/<variant>-seed<seed>/`; its numbers are those of the same run started alone with the same BLAS
-thread count (every random stream comes from the seed; nothing is shared between runs). A run whose
-summary.json says it finished is skipped, so a stopped sweep started again continues where it was.
-At the end, OUT/summary.json gathers the runs and, with --plot, learning_curves_*.png shows them.
+thread count (every random stream comes from the seed; nothing is shared between runs). Before any
+worker starts, each run directory is compared with the run asked for (`plan`): a finished run of the
+same Config is skipped; one with fewer episodes than asked for (unfinished, or --episodes grew) is
+resumed; one of another Config (any field but K) is refused, naming the fields, and so is asking for
+fewer episodes than a run has. So a stopped sweep started again continues where it was. At the end,
+OUT/summary.json gathers the runs of this command and, with --plot, learning_curves_*.png shows the same runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import multiprocessing
 import os
 import threading
@@ -22,20 +24,39 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from dove_ref.checkpoint import checkpoint_header
 from dove_ref.config import Config
-from dove_ref.runs import VARIANTS, Task, flag_type, keep_freed_memory, run, run_metric
+from dove_ref.flags import parse_field, positive_int
+from dove_ref.run_files import (
+    config_differences,
+    read_config,
+    read_summary,
+    run_metric,
+    sweep_run_dir,
+    write_json,
+)
+from dove_ref.runs import VARIANTS, Task, check_variants, keep_freed_memory, run
 from dove_ref.tasks import TASKS
 
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
+NOT_SET = {"seed": "--seeds", "K": "--episodes"}
+"""Config fields that --set may not change, and the flag that sets each."""
+
+
+def run_config(task_name: str, variant: str, seed: int, overrides: dict) -> Config:
+    """The Config of one run of a sweep: the task's, then the variant's, then the overrides, then the seed."""
+    task = TASKS[task_name]
+    return type(task.config)(**{**dataclasses.asdict(task.config), **VARIANTS[variant], **overrides, "seed": seed})
+
 
 def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) -> dict:
-    """One run of a sweep (a top-level function, so processes and Ray can call it)."""
-    task = TASKS[task_name]
-    values = {**dataclasses.asdict(task.config), **VARIANTS[variant], **overrides, "seed": seed}
-    cfg = type(task.config)(**values)
+    """One run of a sweep (a top-level function, so processes and Ray can call it): resumed from its
+    checkpoint if it has one, else started afresh, over what an unfinished first episode left (`plan`
+    has checked the directory)."""
     resume = (Path(out) / "checkpoint.npz").exists()
-    return run(task, cfg, Path(out), variant=variant, resume=resume, quiet=True)
+    return run(TASKS[task_name], run_config(task_name, variant, seed, overrides), Path(out), variant=variant,
+               resume=resume, overwrite=not resume, quiet=True)
 
 
 def _init_worker(parent: int) -> None:
@@ -58,26 +79,72 @@ def _stop_with(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def run_dir(out: Path, variant: str, seed: int) -> Path:
-    """Where a sweep in `out` keeps the run of (variant, seed): OUT/<variant>-seed<seed>."""
-    return out / f"{variant}-seed{seed}"
+run_dir = sweep_run_dir  # OUT/<variant>-seed<seed>
 
 
-def is_finished(directory: Path) -> bool:
-    path = directory / "summary.json"
-    return path.exists() and json.loads(path.read_text()).get("finished", False)
+def _check_unique(name: str, values: list) -> None:
+    repeated = sorted({str(v) for v in values if values.count(v) > 1})
+    if repeated:  # two workers would write one run directory at once
+        raise ValueError(f"--{name}: {', '.join(repeated)} given more than once; expected each once")
+
+
+def _status(task_name: str, cfg: Config, directory: Path) -> str:
+    """'run', 'resume' or 'skip' for the run of `cfg` in `directory`; ValueError if the run there is of
+    another task or Config (but K), or has more episodes than cfg.K."""
+    saved = read_config(directory)
+    if saved is None:
+        return "run"
+    problems = config_differences(saved, cfg)
+    checkpoint = directory / "checkpoint.npz"
+    task, _, done = checkpoint_header(checkpoint) if checkpoint.exists() else (None, None, 0)
+    if task is not None and task != task_name:
+        problems.insert(0, f"a run of {task}, not {task_name}")
+    if cfg.K < done:
+        problems.append(f"K: {done} episodes in the run, {cfg.K} given (--episodes may grow, not shrink)")
+    if problems:
+        raise ValueError(f"{directory}: " + "; ".join(problems))
+    summary = read_summary(directory) or {}
+    if summary.get("stopped") or (summary.get("finished") and saved.K == cfg.K):
+        return "skip"  # a stopped run would stop again, bit for bit
+    return "resume" if checkpoint.exists() else "run"
+
+
+def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
+         overrides: dict | None = None) -> list[tuple[str, int, Path, str]]:
+    """(variant, seed, directory, 'run' | 'resume' | 'skip') per run of the sweep, in (variant, seed)
+    order; ValueError, before anything runs, for an unknown task, a repeated variant or seed, or run
+    directories that hold another Config's runs (each named, with the fields that differ)."""
+    if task_name not in TASKS:
+        raise ValueError(f"unknown task {task_name!r}; expected one of {sorted(TASKS)}")
+    if "seed" in (overrides or {}):
+        raise ValueError("overrides: seed is set by --seeds, not per sweep")
+    check_variants(variants, overrides or {})
+    _check_unique("variants", variants)
+    _check_unique("seeds", seeds)
+    jobs, problems = [], []
+    for v in variants:
+        for s in seeds:
+            cfg, directory = run_config(task_name, v, s, overrides or {}), run_dir(out, v, s)
+            try:
+                jobs.append((v, s, directory, _status(task_name, cfg, directory)))
+            except ValueError as err:  # every such run is named at once
+                problems.append(str(err))
+    if problems:
+        raise ValueError("the sweep asks for other runs than those in its directory: " + " | ".join(problems)
+                         + ". Give the runs' own --set and no fewer --episodes, or another --out")
+    return jobs
 
 
 def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, overrides: dict | None = None,
           workers: int | None = None, ray_address: str | None = None) -> list[dict]:
-    """Run every (variant, seed) not yet finished; return all their summaries, in (variant, seed) order."""
-    if task_name not in TASKS:
-        raise ValueError(f"unknown task {task_name!r}; expected one of {sorted(TASKS)}")
+    """Run every (variant, seed) as `plan` says; return all their summaries, in (variant, seed) order
+    (also written to OUT/summary.json, which `plots.plot_sweep` draws)."""
     overrides = overrides or {}
-    jobs = [(v, s, run_dir(out, v, s)) for v in variants for s in seeds]
-    todo = [(v, s, d) for v, s, d in jobs if not is_finished(d)]
-    for v, s, d in jobs:
-        print(f"# {v} seed {s}: {'to run' if (v, s, d) in todo else 'finished, skipped'} ({d})", flush=True)
+    jobs = plan(task_name, variants, seeds, out, overrides)
+    labels = {"run": "to run", "resume": "to resume", "skip": "finished, skipped"}
+    for v, s, d, status in jobs:
+        print(f"# {v} seed {s}: {labels[status]} ({d})", flush=True)
+    todo = [(v, s, d) for v, s, d, status in jobs if status != "skip"]
     args = [(task_name, v, s, overrides, str(d)) for v, s, d in todo]
     if ray_address is not None:
         _run_on_ray(args, ray_address)
@@ -93,25 +160,28 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 final = f"{summary['returns'][-1]:.4g}" if summary["returns"] else None
                 stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
-                print(f"# done {v} seed {s}: first_reward_episode={summary['first_reward_episode']} "
-                      f"final_return={final}{stopped}", flush=True)
-    summaries = [json.loads((d / "summary.json").read_text()) for _, _, d in jobs]
-    (out / "summary.json").write_text(json.dumps(summaries, indent=2) + "\n")
+                # a task without a goal region has no reward to find (runs.Task.goal)
+                found = f"first_reward_episode={summary['first_reward_episode']} " if TASKS[task_name].goal else ""
+                print(f"# done {v} seed {s}: {found}final_return={final}{stopped}", flush=True)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries = [read_summary(d) for _, _, d, _ in jobs]
+    write_json(out / "summary.json", summaries)
     return summaries
 
 
-def table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
-    """A Markdown table of a sweep's runs: per (variant, seed), the first episode with a reward, `metric`
-    (a key of the runs' records) in every episode, its mean over the last `last` episodes, and seconds.
-    A run stopped by a DivergenceError says so after its last episode."""
-    header = f"| variant | seed | first reward episode | {metric} per episode | mean, last {last} | seconds |"
-    rows = [header, "|---|---|---|---|---|---|"]
+def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bool = True) -> str:
+    """A Markdown table of a sweep's runs: per (variant, seed), the first episode with a reward (if the
+    task has a goal, `goal`), `metric` (a key of the runs' records) in every episode, its mean over the last
+    `last` episodes, and seconds. A run stopped by a DivergenceError says so after its last episode."""
+    first_column = " first reward episode |" if goal else ""
+    header = f"| variant | seed |{first_column} {metric} per episode | mean, last {last} | seconds |"
+    rows = [header, "|---|---|" + ("---|" if goal else "") + "---|---|---|"]
     for summary in summaries:
         values = run_metric(run_dir(out, summary["variant"], summary["seed"]), metric)
-        first = summary["first_reward_episode"] or "-"
+        first = f" {summary['first_reward_episode'] or '-'} |" if goal else ""
         per_episode = " ".join(f"{v:.3g}" for v in values) + (" (stopped: diverged)" if summary.get("stopped") else "")
         tail = sum(values[-last:]) / len(values[-last:]) if values else float("nan")
-        rows.append(f"| {summary['variant']} | {summary['seed']} | {first} | {per_episode} | {tail:.3g} | "
+        rows.append(f"| {summary['variant']} | {summary['seed']} |{first} {per_episode} | {tail:.3g} | "
                     f"{summary['seconds']:.0f} |")
     return "\n".join(rows)
 
@@ -129,47 +199,77 @@ def _run_on_ray(args: list[tuple], address: str) -> None:
 
 def parse_overrides(task: Task, items: list[str]) -> dict:
     """`--set` items FIELD=VALUE -> {field: value}, each read as the run scripts read `--FIELD`
-    (runs.flag_type), and checked against `task`'s Config here rather than in every worker."""
+    (flags.parse_field), and checked against `task`'s Config here rather than in every worker. The fields
+    of NOT_SET are refused: a variant's beta and M, the seed and K have their own flags."""
     fields = {f.name for f in dataclasses.fields(Config)}
     overrides = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or key not in fields:
             raise ValueError(f"--set: expected FIELD=VALUE with a Config field, got {item!r}")
-        overrides[key] = flag_type(getattr(task.config, key))(value)
+        if key in NOT_SET:
+            raise ValueError(f"--set {item}: {key} is set by {NOT_SET[key]}, not --set")
+        overrides[key] = parse_field(key, value)
     dataclasses.replace(task.config, **overrides)  # raises ValueError on a bad value
     return overrides
 
 
-def main(argv: list[str] | None = None) -> list[dict]:
+def build_parser() -> argparse.ArgumentParser:
+    """The sweep's command line; every number is checked here, before any run starts."""
     parser = argparse.ArgumentParser(description="Run several seeds and variants of one DOVE task.")
     parser.add_argument("task", choices=sorted(TASKS))
-    parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["dove", "dve", "single"])
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
-    parser.add_argument("--episodes", type=int, help="episodes per run (Config.K)")
+    parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["dove", "dve", "single"],
+                        help="variants to run, each once (default dove dve single)")
+    parser.add_argument("--seeds", nargs="+", type=_seed, default=[0, 1, 2, 3, 4],
+                        help="seeds to run, each once (default 0 1 2 3 4)")
+    episodes = ", ".join(f"{name} {task.config.K}" for name, task in TASKS.items())
+    parser.add_argument("--episodes", type=positive_int,
+                        help=f"episodes per run (Config.K; default the task's: {episodes}); a finished run "
+                             "of fewer episodes is continued to them")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="Config overrides for every run, read as the run scripts' --FIELD flags, "
-                             "e.g. --set B=50 value_hidden=128,128")
-    parser.add_argument("--workers", type=int, help="parallel processes (default: all cores)")
+                             "e.g. --set B=50 value_hidden=128,128 clip_rollout_states=true; not seed (--seeds) or K "
+                             "(--episodes), nor a beta or M that contradicts a variant (dve and single: beta 0; "
+                             "single: M 1; dove: beta > 0, M > 1). A run directory of other "
+                             "overrides is refused, naming the fields")
+    parser.add_argument("--workers", type=positive_int, help="parallel processes, >= 1 (default: all cores)")
     parser.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('auto', 'local' or host:port)")
     parser.add_argument("--out", type=Path, help="sweep directory (default runs/sweep-<task>)")
     parser.add_argument("--metric", nargs="+", default=["return", "goal_steps"],
-                        help="record keys to tabulate (and plot) per run, e.g. mean_x_velocity for the hopper")
-    parser.add_argument("--plot", action="store_true", help="draw learning curves (needs the 'plot' extra)")
+                        help="record keys to tabulate (and plot) per run, e.g. mean_x_velocity for the hopper "
+                             "(default return goal_steps)")
+    parser.add_argument("--plot", action="store_true",
+                        help="draw learning curves of this command's runs (needs the 'plot' extra)")
+    return parser
+
+
+def _seed(text: str) -> int:
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"expected a seed, an integer >= 0, got {text!r}")
+    return int(text)
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    parser = build_parser()
     args = parser.parse_args(argv)
+    out = args.out or Path("runs") / f"sweep-{args.task}"
     try:
         overrides = parse_overrides(TASKS[args.task], args.set)
-    except (ValueError, argparse.ArgumentTypeError) as err:
+        if args.episodes is not None:
+            overrides["K"] = args.episodes
+        plan(args.task, args.variants, args.seeds, out, overrides)  # sweep() plans again; this is for the message
+        if args.plot:
+            from dove_ref.plots import require_matplotlib
+
+            require_matplotlib()
+    except (ValueError, ImportError) as err:
         parser.error(str(err))
-    if args.episodes is not None:
-        overrides["K"] = args.episodes
-    out = args.out or Path("runs") / f"sweep-{args.task}"
     out.mkdir(parents=True, exist_ok=True)
     summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
                       ray_address=args.ray)
     try:  # a wrong key loses nothing: the runs are saved, and the same command prints at once
         for metric in args.metric:
-            print(table(out, summaries, metric), flush=True)
+            print(table(out, summaries, metric, goal=TASKS[args.task].goal), flush=True)
     except ValueError as err:
         parser.error(str(err))
     if args.plot:

@@ -63,9 +63,11 @@ TASKS: dict[str, Task] = {
         config=Config(K=30, T=15, B=100, batch_size=256, beta=1.0, model_hidden=(200, 200),
                       policy_hidden=(200, 200), value_hidden=(200, 200), model_steps=500),
         info_keys=("x_velocity", "healthy"),
+        goal=False,
     ),
-    "reacher_mujoco": Task(name="reacher_mujoco", env_id="Reacher-v5", config=Config(K=100, T=10)),
-    "hopper_mujoco": Task(name="hopper_mujoco", env_id="Hopper-v5", config=Config(K=100, T=15)),
-    "half_cheetah_mujoco": Task(name="half_cheetah_mujoco", env_id="HalfCheetah-v5", config=Config(K=100, T=10)),
+    "reacher_mujoco": Task(name="reacher_mujoco", env_id="Reacher-v5", config=Config(K=100, T=10), goal=False),
+    "hopper_mujoco": Task(name="hopper_mujoco", env_id="Hopper-v5", config=Config(K=100, T=15), goal=False),
+    "half_cheetah_mujoco": Task(name="half_cheetah_mujoco", env_id="HalfCheetah-v5", config=Config(K=100, T=10),
+                                goal=False),
 }
 """Every task that the examples and `dove_ref.sweep` know by name."""

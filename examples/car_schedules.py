@@ -4,7 +4,8 @@ A schedule pushes with one sign for k steps, with the other for j steps, then wi
 end of the 200-step episode. Its goal steps (steps ending at x >= 0.45) are counted with the env's own
 `dynamics`, from its start at rest. For a run, the first push of its last episode is the k steps before
 its action first has the other sign than its first action (or is 0); the run is then compared with the
-best schedule that begins with that push (README, "Why the hold is short").
+best schedule that begins with that push, over as many steps as the run's episodes have (200, or its
+Config.N if fewer; README, "Why the hold is short").
 
 With --value, each run's V is also set against what its policy really gets: at the states that the
 schedules (k, j = 0, 2, ..., 60) reach in the rollout's T steps, V(s) and the policy's discounted return in the env
@@ -28,8 +29,9 @@ import numpy as np
 from dove_envs import sparse_mountain_car as car
 
 from dove_ref.agent import DOVE
-from dove_ref.checkpoint import load_checkpoint
+from dove_ref.checkpoint import checkpoint_header, load_checkpoint
 from dove_ref.mlp import predict
+from dove_ref.run_files import read_records
 from dove_ref.tasks import TASKS
 
 
@@ -45,15 +47,17 @@ def schedule_steps(sign: float, k: np.ndarray, j: np.ndarray, steps: int) -> Ite
         state = next_state
 
 
-def schedule_goal_steps(sign: float, k: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """Goal steps of the schedules (see `schedule_steps`) over the episode."""
-    return sum(car.goal(s_next).astype(int) for _, _, s_next in schedule_steps(sign, k, j, car.EPISODE_STEPS))
+def schedule_goal_steps(sign: float, k: np.ndarray, j: np.ndarray, steps: int = car.EPISODE_STEPS) -> np.ndarray:
+    """Goal steps of the schedules (see `schedule_steps`) over an episode of `steps` steps."""
+    return sum(car.goal(s_next).astype(int) for _, _, s_next in schedule_steps(sign, k, j, steps))
 
 
-def best_schedule(sign: float, k: np.ndarray | int, max_j: int = 150) -> tuple[int, int, int]:
-    """(goal steps, k, j) of the best schedule with first push `sign` for one of the steps k, j in 0..max_j."""
+def best_schedule(sign: float, k: np.ndarray | int, max_j: int = 150,
+                  episode_steps: int = car.EPISODE_STEPS) -> tuple[int, int, int]:
+    """(goal steps, k, j) of the best schedule with first push `sign` for one of the steps k, j in 0..max_j,
+    over an episode of `episode_steps` steps."""
     kk, jj = np.meshgrid(np.atleast_1d(k), np.arange(max_j + 1), indexing="ij")
-    steps = schedule_goal_steps(sign, kk, jj)
+    steps = schedule_goal_steps(sign, kk, jj, episode_steps)
     i = np.unravel_index(np.argmax(steps), steps.shape)
     return int(steps[i]), int(kk[i]), int(jj[i])
 
@@ -66,18 +70,24 @@ def first_push(actions: np.ndarray) -> tuple[float, int]:
     return sign, int(off[0]) if off.size else len(actions)
 
 
-def load_car_run(run_dir: Path) -> DOVE:
-    """The agent of a car run's checkpoint (after its last episode)."""
+def load_car_run(run_dir: Path) -> tuple[DOVE, int]:
+    """The agent of a car run's checkpoint (after its last episode) and the steps of that episode (its
+    record's, in metrics.jsonl). ValueError if run_dir is not a car run of at least one episode."""
+    path = run_dir / "checkpoint.npz"
+    if not path.exists():
+        raise ValueError(f"{run_dir}: no checkpoint.npz; expected the directory of a sparse_mountain_car run")
+    task, _, _ = checkpoint_header(path)
     env = TASKS["sparse_mountain_car"].make_env()
-    agent = load_checkpoint(run_dir / "checkpoint.npz", env.observation_space, env.action_space)
-    if agent.memory.dims != (2, 1) or len(agent.memory) < car.EPISODE_STEPS:
+    agent = load_checkpoint(path, env.observation_space, env.action_space)
+    records = read_records(run_dir)[: agent.episode]
+    if task not in (None, "sparse_mountain_car") or agent.memory.dims != (2, 1) or not records:
         raise ValueError(f"{run_dir}: expected a sparse_mountain_car run of at least one episode")
-    return agent
+    return agent, records[-1]["steps"]
 
 
-def last_episode(agent: DOVE) -> tuple[np.ndarray, int]:
-    """The actions (200,) of a car run's last episode, from its memory, and its goal steps."""
-    tail = slice(-car.EPISODE_STEPS, None)
+def last_episode(agent: DOVE, steps: int = car.EPISODE_STEPS) -> tuple[np.ndarray, int]:
+    """The actions (steps,) of a car run's last episode of `steps` steps, from its memory, and its goal steps."""
+    tail = slice(-steps, None)
     return agent.memory.a[tail, 0], int(car.goal(agent.memory.s_next[tail]).sum())
 
 
@@ -116,14 +126,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("runs", nargs="*", type=Path, help="run directories of sparse_mountain_car")
     parser.add_argument("--value", action="store_true", help="also set each run's V against its real returns")
     args = parser.parse_args(argv)
+    try:  # every directory is checked before the first line of output
+        runs = [(run_dir, *load_car_run(run_dir)) for run_dir in args.runs]
+    except ValueError as err:
+        parser.error(str(err))
     for sign in (-1.0, 1.0):
         goal_steps, k, j = best_schedule(sign, np.arange(1, 121))
         print(f"best first_push={sign:+.0f} k={k} j={j} goal_steps={goal_steps}", flush=True)
-    for run_dir in args.runs:
-        agent = load_car_run(run_dir)
-        actions, goal_steps = last_episode(agent)
+    for run_dir, agent, steps in runs:
+        actions, goal_steps = last_episode(agent, steps)
         sign, k = first_push(actions)
-        best, _, j = best_schedule(sign, k)
+        best, _, j = best_schedule(sign, k, episode_steps=steps)
         print(f"run={run_dir} first_push={sign:+.0f} k={k} goal_steps={goal_steps} "
               f"best_with_that_push={best} best_j={j}", flush=True)
         if args.value:

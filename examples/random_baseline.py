@@ -12,6 +12,7 @@ import argparse
 
 import numpy as np
 
+from dove_ref.flags import positive_int
 from dove_ref.tasks import TASKS
 
 
@@ -35,8 +36,8 @@ def random_returns(task_name: str, episodes: int, seed: int) -> list[float]:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("task", choices=sorted(TASKS))
-    parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--episodes", type=positive_int, default=100, help="episodes per seed, >= 1 (default 100)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds (default 0)")
     args = parser.parse_args(argv)
     for seed in args.seeds:
         returns = np.array(random_returns(args.task, args.episodes, seed))

@@ -1,5 +1,6 @@
 """examples/car_schedules.py: bang-bang schedules of the sparse mountain car, and a run's first push."""
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -82,7 +83,7 @@ def test_the_value_check_prints_the_value_against_the_policys_returns(car_run, c
 
 def test_value_check_of_two_schedules_equals_the_env_stepped_by_hand(car_run):
     schedules = load_schedules()
-    agent = schedules.load_car_run(car_run)
+    agent, _ = schedules.load_car_run(car_run)
     got = schedules.value_check(agent, max_push=0)  # k = j = 0: one sign for the first T steps, either sign
     gamma, T = agent.config.gamma, agent.config.T
     real, returns = [], []
@@ -101,3 +102,23 @@ def test_value_check_of_two_schedules_equals_the_env_stepped_by_hand(car_run):
     assert got["best_real"] == pytest.approx(max(real), rel=1e-12, abs=1e-15)
     assert got["mean_return"] == pytest.approx(np.mean(returns), rel=1e-12, abs=1e-15)
     assert got["value_pick_real"] in [pytest.approx(x, rel=1e-12, abs=1e-15) for x in real]
+
+
+def test_the_script_reads_a_run_of_shorter_episodes_against_schedules_of_as_many_steps(tmp_path, capsys):
+    task = tiny_task("sparse_mountain_car")
+    run(task, dataclasses.replace(task.config, K=1, N=30), tmp_path, quiet=True)
+    load_schedules().main([str(tmp_path)])
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert line.startswith(f"run={tmp_path} first_push=")
+    assert f" goal_steps={records(tmp_path)[-1]['goal_steps']} best_with_that_push=0 " in line  # none in 30 steps
+
+
+def test_the_script_names_a_directory_that_is_not_a_car_run(tmp_path, capsys):
+    pendulum = tmp_path / "pendulum"
+    run(tiny_task(), dataclasses.replace(tiny_task().config, K=1), pendulum, quiet=True)
+    for directory, message in ((tmp_path / "missing", "no checkpoint.npz; expected the directory of a "
+                                                      "sparse_mountain_car run"),
+                               (pendulum, "expected a sparse_mountain_car run of at least one episode")):
+        with pytest.raises(SystemExit):
+            load_schedules().main([str(directory)])
+        assert f"{directory}: {message}" in capsys.readouterr().err

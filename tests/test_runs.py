@@ -1,13 +1,11 @@
-"""Run directories, resume and sweeps: what a researcher relies on when a run is stopped and started."""
+"""Run directories, resume and the run scripts' command line: what a researcher relies on when a run is
+stopped and started (the sweep's are in test_sweep.py)."""
 
 import dataclasses
 import json
-import os
 import platform
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +13,8 @@ import pytest
 
 from dove_ref import Config
 from dove_ref.checkpoint import load_checkpoint
-from dove_ref.runs import Task, keep_freed_memory, run
+from dove_ref.run_files import read_config
+from dove_ref.runs import Task, keep_freed_memory, main, run
 from dove_ref.sweep import sweep, table
 from dove_ref.tasks import TASKS
 
@@ -52,18 +51,19 @@ def test_a_resumed_run_equals_the_uninterrupted_run_bit_for_bit(tmp_path):
     assert np.array_equal(a.memory.s, b.memory.s) and a.episode == b.episode == 3
 
 
-def test_resume_refuses_different_flags(tmp_path):
+def test_resume_refuses_different_flags_naming_each_with_both_values(tmp_path):
     task = tiny_task()
     run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
-    other = dataclasses.replace(task.config, beta=1.0)
-    with pytest.raises(ValueError, match="--resume"):
+    other = dataclasses.replace(task.config, beta=1.0, B=3)
+    with pytest.raises(ValueError, match="--resume") as err:
         run(task, other, tmp_path, resume=True, quiet=True)
+    assert "B: 2 in the run, 3 given; beta: 2.0 in the run, 1.0 given" in str(err.value)
 
 
 def test_run_directory_holds_the_documented_files(tmp_path):
     task = tiny_task()
     summary = run(task, task.config, tmp_path, quiet=True)
-    assert Config.from_dict(json.loads((tmp_path / "config.json").read_text())) == task.config
+    assert read_config(tmp_path) == task.config
     rows = records(tmp_path)
     assert [r["episode"] for r in rows] == [1, 2, 3]
     for key in ("return", "goal_steps", "seconds", "model_loss", "value_loss", "J", "sigma", "explained_variance",
@@ -73,32 +73,6 @@ def test_run_directory_holds_the_documented_files(tmp_path):
     assert saved == summary and saved["returns"] == [r["return"] for r in rows]
     assert saved["first_reward_episode"] is None and saved["finished"]
     assert sorted(p.name for p in (tmp_path / "maps").iterdir()) == [f"ep00{i}.npz" for i in range(4)]
-
-
-def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path, monkeypatch):
-    overrides = {"K": 2, **TINY}
-    summaries = sweep("sparse_pendulum", ["dove", "dve"], [0, 1], tmp_path / "sweep", overrides=overrides,
-                      workers=2)
-    assert [(s["variant"], s["seed"]) for s in summaries] == [("dove", 0), ("dove", 1), ("dve", 0), ("dve", 1)]
-    alone = run(TASKS["sparse_pendulum"], Config(**{**TINY, "K": 2, "seed": 1, "beta": 0.0}), tmp_path / "alone",
-                variant="dve", quiet=True)
-    assert alone["returns"] == summaries[3]["returns"]
-    assert without_time(records(tmp_path / "alone")) == without_time(records(tmp_path / "sweep" / "dve-seed1"))
-    assert summaries[0]["returns"] != summaries[1]["returns"]  # different seeds, different runs
-    again = sweep("sparse_pendulum", ["dove", "dve"], [0, 1], tmp_path / "sweep", overrides=overrides, workers=2)
-    assert again == summaries  # nothing re-ran: the summaries (with their timings) are the saved ones
-    rows = table(tmp_path / "sweep", summaries, "return").splitlines()
-    assert len(rows) == 2 + 4 and rows[5].startswith("| dve | 1 | ")
-    cells, returns = rows[5].split(" | "), summaries[3]["returns"]
-    assert cells[3] == " ".join(f"{r:.3g}" for r in returns) and cells[4] == f"{np.mean(returns):.3g}"
-    with pytest.raises(ValueError, match="metric 'no_such_key' is not in the records"):
-        table(tmp_path / "sweep", summaries, "no_such_key")
-
-
-def test_sweep_on_a_local_ray_instance(tmp_path):
-    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
-    summaries = sweep("sparse_pendulum", ["dove"], [0], tmp_path, overrides={"K": 1, **TINY}, ray_address="local")
-    assert summaries[0]["finished"]
 
 
 def test_the_example_script_runs_and_prints_one_line_per_episode(tmp_path):
@@ -139,45 +113,6 @@ def test_random_baseline_prints_a_line_per_seed():
     assert len(lines) == 2 and all("policy=random" in line and "mean_return=" in line for line in lines)
 
 
-def _children(pid: int) -> list[int]:
-    path = Path(f"/proc/{pid}/task/{pid}/children")
-    return [int(c) for c in path.read_text().split()] if path.exists() else []
-
-
-def _alive(pid: int) -> bool:
-    status = Path(f"/proc/{pid}/status")
-    return status.exists() and "\nState:\tZ" not in status.read_text()
-
-
-def test_workers_of_a_killed_sweep_stop(tmp_path):
-    """A sweep stopped by SIGTERM (not Ctrl-C, which reaches the whole process group) takes its
-    workers with it, instead of leaving them running and writing into the run directories."""
-    if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
-        pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
-    tiny = [f"{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
-    cmd = [sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
-           "--episodes", "500", "--workers", "1", "--out", str(tmp_path), "--set", *tiny]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
-    deadline = time.monotonic() + 120
-    while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
-        assert time.monotonic() < deadline and proc.poll() is None, "the sweep never got going"
-        time.sleep(0.2)
-    workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
-    assert workers, "no worker process found"
-    proc.terminate()
-    proc.wait(timeout=30)
-    deadline = time.monotonic() + 15
-    try:
-        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not any(_alive(w) for w in workers), "the sweep's workers outlived it"
-    finally:  # a failing run must not leave them behind
-        for w in workers:
-            if _alive(w):
-                os.kill(w, signal.SIGKILL)
-
-
 def test_keep_freed_memory_takes_effect_under_glibc():
     """The examples' mallopt call (runs.keep_freed_memory) works where glibc is the C library."""
     assert keep_freed_memory() is (platform.libc_ver()[0] == "glibc")
@@ -207,42 +142,10 @@ def test_every_run_script_prints_its_help_with_every_config_field(name, capsys):
     assert "--perturb_cap" in out and "90% of the initial conditions" in " ".join(out.split())
 
 
-def test_sweep_set_values_are_read_as_the_run_scripts_flags_and_checked_before_any_run(capsys, tmp_path):
-    from dove_ref.sweep import main, parse_overrides
-
-    task = TASKS["sparse_mountain_car"]
-    assert parse_overrides(task, ["value_hidden=128", "policy_hidden=32,16", "beta=4", "B=50",
-                                  "clip_rollout_states=true"]) == {
-        "value_hidden": (128,), "policy_hidden": (32, 16), "beta": 4.0, "B": 50, "clip_rollout_states": True}
-    for item, message in (("bogus=1", "with a Config field, got 'bogus=1'"), ("beta", "got 'beta'"),
-                          ("beta=-1", "Config.beta"), ("clip_rollout_states=yes", "expected true or false")):
-        with pytest.raises(SystemExit):
-            main(["sparse_mountain_car", "--set", item, "--out", str(tmp_path)])
-        assert message in capsys.readouterr().err
-    assert list(tmp_path.iterdir()) == []  # nothing ran
-
-
-def test_the_sweep_command_prints_a_table_per_metric_and_names_a_wrong_one(capsys, tmp_path):
-    from dove_ref.sweep import main
-
-    argv = ["sparse_pendulum", "--variants", "dve", "--seeds", "0", "--episodes", "1", "--workers", "1",
-            "--out", str(tmp_path), "--set", *(f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}"
-                                                for k, v in TINY.items())]
-    main([*argv, "--metric", "return", "sigma"])
-    out = capsys.readouterr().out
-    assert "| variant | seed | first reward episode | return per episode |" in out
-    assert "| sigma per episode |" in out and "\n| dve | 0 | " in out
-    with pytest.raises(SystemExit):  # after the (skipped, finished) run: nothing is lost
-        main([*argv, "--metric", "sigmaa"])
-    assert "metric 'sigmaa' is not in the records" in capsys.readouterr().err
-
-
 def test_a_diverging_run_stops_with_its_message_and_a_sweep_goes_on(tmp_path):
     """Config.divergence_factor tiny: the first policy step's J is past the bound. The run directory
     keeps a summary that says why (finished: run again, it would diverge again); the example's command
     line exits with the message; a sweep records the stop and tabulates the run."""
-    from dove_ref.runs import main
-
     task = tiny_task()
     summary = run(task, dataclasses.replace(task.config, divergence_factor=1e-12), tmp_path / "run", quiet=True)
     assert summary["episodes"] == 0 and summary["finished"]
@@ -260,7 +163,6 @@ def test_elementwise_threads_give_the_same_run_bit_for_bit(tmp_path, capsys):
     """--elementwise-threads shares the blocks of mlp's elementwise work (dove_ref.blocks): here the
     model's hidden layer (M, 64, 256) is several blocks, so the threads take part."""
     from dove_ref import blocks
-    from dove_ref.runs import main
     from tests.builders import elementwise_threads
 
     task = tiny_task()
@@ -273,3 +175,135 @@ def test_elementwise_threads_give_the_same_run_bit_for_bit(tmp_path, capsys):
             main(task, [*argv, "--elementwise-threads", "0"])
         assert "expected an integer >= 1, got '0'" in capsys.readouterr().err
     assert without_time(records(tmp_path / "threads1")) == without_time(records(tmp_path / "threads2"))
+
+
+def tiny_argv(out: Path, episodes: int = 1) -> list[str]:
+    """The run scripts' flags for a tiny run of `episodes` into `out`."""
+    widths = [f"--{k}={','.join(map(str, v))}" for k, v in TINY.items() if isinstance(v, tuple)]
+    numbers = [f"--{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
+    return ["--episodes", str(episodes), *widths, *numbers, "--out", str(out), "--quiet"]
+
+
+def test_a_fresh_run_refuses_a_directory_with_a_run_and_overwrite_replaces_that_run_only(tmp_path, capsys):
+    """Stale maps of an earlier, longer run would be drawn by --plot as the new run's (plot_run takes the last)."""
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=2), tmp_path, quiet=True)
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(SystemExit):
+        main(task, [*tiny_argv(tmp_path), "--seed", "7"])
+    assert f"{tmp_path} already holds a run" in capsys.readouterr().err and len(records(tmp_path)) == 2
+    with pytest.raises(ValueError, match="pass --resume to continue it, --overwrite to replace it"):
+        run(task, dataclasses.replace(task.config, K=1, seed=7), tmp_path, quiet=True)
+    main(task, [*tiny_argv(tmp_path), "--seed", "7", "--overwrite"])
+    assert [r["episode"] for r in records(tmp_path)] == [1] and read_config(tmp_path).seed == 7
+    assert sorted(p.name for p in (tmp_path / "maps").iterdir()) == ["ep000.npz", "ep001.npz"]
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+def test_resume_without_a_checkpoint_is_an_error_naming_the_directory(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(tiny_task(), [*tiny_argv(tmp_path / "typo"), "--resume"])
+    assert f"--resume: no checkpoint in {tmp_path / 'typo'}" in capsys.readouterr().err
+    assert not (tmp_path / "typo").exists()
+
+
+def test_resume_refuses_the_run_of_another_task(tmp_path):
+    car, pendulum = tiny_task("sparse_mountain_car"), tiny_task()
+    assert car.config == pendulum.config  # only the task tells them apart
+    run(car, dataclasses.replace(car.config, K=1), tmp_path, quiet=True)
+    with pytest.raises(ValueError, match="holds a run of sparse_mountain_car, not sparse_pendulum"):
+        run(pendulum, pendulum.config, tmp_path, resume=True, quiet=True)
+
+
+def test_resume_keeps_the_seconds_of_earlier_sessions_and_never_shrinks_k(tmp_path):
+    task = tiny_task()
+    first = run(task, dataclasses.replace(task.config, K=2), tmp_path, quiet=True)
+    again = run(task, dataclasses.replace(task.config, K=2), tmp_path, resume=True, quiet=True)
+    # the earlier session's seconds include its maps and checkpoints, not only its episodes
+    assert first["seconds"] <= again["seconds"] < first["seconds"] + 1.0
+    assert again["seconds"] > sum(r["seconds"] for r in records(tmp_path))
+    with pytest.raises(ValueError, match="has 2 episodes; expected --episodes >= 2, got 1"):
+        run(task, dataclasses.replace(task.config, K=1), tmp_path, resume=True, quiet=True)
+    assert read_config(tmp_path).K == 2 == len(records(tmp_path))
+
+
+def test_config_json_is_strict_json_and_older_files_with_infinity_still_read(tmp_path):
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    text = (tmp_path / "config.json").read_text()
+
+    def refuse(name: str) -> None:
+        raise AssertionError(f"config.json holds {name}, which strict JSON has not")
+
+    assert json.loads(text, parse_constant=refuse)["perturb_cap"] == "inf"
+    assert read_config(tmp_path).perturb_cap == float("inf")
+    (tmp_path / "config.json").write_text(text.replace('"inf"', "Infinity"))  # as older runs wrote it
+    assert read_config(tmp_path) == dataclasses.replace(task.config, K=1)
+
+
+def test_bad_flags_are_argparse_errors_that_name_the_flag(tmp_path, capsys):
+    task = tiny_task()
+    for flags, message in ((["--gamma", "1.5"], "Config.gamma: expected a value in [0, 1), got 1.5"),
+                           (["--model_hidden", "128,,64"], "argument --model_hidden: expected hidden widths as "
+                                                           "comma-separated integers such as 128,128"),
+                           (["--model_hidden", "(128, 128)"], "('' for none), got '(128, 128)'"),
+                           (["--B", "abc"], "argument --B: expected an integer, got 'abc'"),
+                           (["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0'"),
+                           (["--model_activation", "sin"], "argument --model_activation: invalid choice"),
+                           (["--variant", "dve", "--beta", "1"], "beta=1.0: the variant dve has beta = 0.0"),
+                           (["--variant", "single", "--M", "3"], "M=3: the variant single has M = 1")):
+        with pytest.raises(SystemExit):
+            main(task, [*tiny_argv(tmp_path / "run"), *flags])
+        assert message in capsys.readouterr().err, flags
+    assert not (tmp_path / "run").exists()
+
+
+def test_widths_read_as_comma_separated_integers_and_an_empty_value_is_none():
+    from dove_ref.runs import build_parser, config_from_args
+
+    args = build_parser(TASKS["sparse_pendulum"]).parse_args(["--model_hidden", "32, 16", "--value_hidden", "",
+                                                              "--N", "none"])
+    cfg = config_from_args(TASKS["sparse_pendulum"], args)
+    assert (cfg.model_hidden, cfg.value_hidden, cfg.N) == ((32, 16), (), None)
+
+
+@pytest.mark.parametrize("name", ["sparse_pendulum", "sparse_mountain_car", "hopper"])
+def test_the_help_gives_the_tasks_episodes_the_resume_rule_and_every_flags_format(name, capsys):
+    from dove_ref.mlp import ACTIVATIONS
+    from dove_ref.runs import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser(TASKS[name]).parse_args(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    k = TASKS[name].config.K
+    assert f"episodes to run (Config.K; default {k}); with --resume, the episodes the run goes on to" in out
+    assert "an error if --out holds no checkpoint" in out and "--overwrite" in out
+    widths = ",".join(map(str, TASKS[name].config.model_hidden))
+    assert "--model_hidden W,W" in out and f"'' for none. (default {widths})" in out
+    assert "--clip_rollout_states {true,false}" in out and "(default false)" in out
+    assert f"--policy_activation {{{','.join(sorted(ACTIVATIONS))}}}" in out
+
+
+def test_plot_without_matplotlib_fails_before_any_training(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises ImportError
+    with pytest.raises(SystemExit):
+        main(tiny_task(), [*tiny_argv(tmp_path / "run"), "--plot"])
+    assert 'figures need matplotlib: pip install -e ".[plot]"' in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_task_without_a_goal_does_not_report_reward_finding(tmp_path, capsys):
+    hopper = dataclasses.replace(TASKS["hopper"], config=Config(K=1, N=5, **TINY))
+    main(hopper, [arg for arg in tiny_argv(tmp_path) if arg != "--quiet"])
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last.startswith("# final_return=") and "first_reward_episode" not in last and "goal_steps" not in last
+    main(tiny_task(), [arg for arg in tiny_argv(tmp_path / "pendulum") if arg != "--quiet"])
+    assert capsys.readouterr().out.splitlines()[-1].startswith("# first_reward_episode=None final_goal_steps=")
+
+
+def test_random_baseline_refuses_zero_episodes(capsys):
+    from tests.builders import load_example
+
+    with pytest.raises(SystemExit):
+        load_example("random_baseline").main(["sparse_pendulum", "--episodes", "0"])
+    assert "argument --episodes: expected an integer >= 1, got '0'" in capsys.readouterr().err

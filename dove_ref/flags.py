@@ -1,0 +1,128 @@
+"""Command-line values: how each Config field is read and described, one implementation for the run
+scripts' `--FIELD VALUE` and a sweep's `--set FIELD=VALUE`.
+
+    widths       comma-separated integers, 128,128; an empty value ('') for no hidden layers
+    booleans     true or false (any case)
+    N            an integer, or none (run until the env ends the episode)
+    activations  one of mlp.ACTIVATIONS
+    numbers      by the field's type (int or float; inf where the field allows it)
+
+Every reader raises argparse.ArgumentTypeError with what was wrong and what was expected, so that
+argparse prints that message instead of the reader's name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections.abc import Callable
+
+from dove_ref.config import Config, field_docs
+from dove_ref.mlp import ACTIVATIONS
+
+_DEFAULTS = Config()  # the type of a field's value, whatever a task's default is
+
+
+def parse_widths(text: str) -> tuple[int, ...]:
+    """Hidden widths: '128,128' -> (128, 128), '' -> () (no hidden layers)."""
+    if not text.strip():
+        return ()
+    parts = [part.strip() for part in text.split(",")]
+    if not all(part.isdigit() for part in parts):  # '128,,64' is a typo, not (128, 64)
+        raise argparse.ArgumentTypeError(
+            f"expected hidden widths as comma-separated integers such as 128,128 ('' for none), got {text!r}")
+    return tuple(int(part) for part in parts)
+
+
+def parse_bool(text: str) -> bool:
+    # argparse's type=bool would read "False" as True
+    if text.lower() not in ("true", "false"):
+        raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+    return text.lower() == "true"
+
+
+def parse_int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
+def parse_optional_int(text: str) -> int | None:
+    """An integer, or none (Config.N: until the env ends the episode)."""
+    if text.lower() == "none":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer or none, got {text!r}") from None
+
+
+def parse_float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (episodes, workers, threads)."""
+    if not (text.strip().isdigit() and int(text) >= 1):
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return int(text)
+
+
+def flag_type(name: str) -> Callable[[str], object]:
+    """How Config field `name` is read from the command line (module docstring)."""
+    default = getattr(_DEFAULTS, name)
+    if isinstance(default, tuple):
+        return parse_widths
+    if isinstance(default, bool):
+        return parse_bool
+    if default is None:
+        return parse_optional_int
+    if isinstance(default, int):
+        return parse_int
+    if isinstance(default, float):
+        return parse_float
+    return str
+
+
+def show(value: object) -> str:
+    """A field's value as it is typed on the command line (widths 128,128, booleans true, None none)."""
+    if isinstance(value, tuple):
+        return ",".join(map(str, value)) if value else "''"
+    if isinstance(value, bool):
+        return str(value).lower()
+    return "none" if value is None else str(value)
+
+
+def add_config_flags(parser: argparse.ArgumentParser, defaults: Config, skip: tuple[str, ...] = ()) -> None:
+    """One `--FIELD` per Config field (but `skip`), with the field's docstring, format and default."""
+    docs = field_docs()
+    for field in dataclasses.fields(Config):
+        if field.name in skip:
+            continue
+        default, reader = getattr(defaults, field.name), flag_type(field.name)
+        doc = docs[field.name].replace("%", "%%")  # argparse formats help strings with %
+        extra: dict = {"type": reader, "default": argparse.SUPPRESS}  # absent: not in the Namespace (`--N none` is)
+        if reader is parse_widths:
+            extra["metavar"], doc = "W,W", f"{doc} Comma-separated widths such as 128,128; '' for none."
+        elif reader is parse_bool:
+            extra["metavar"] = "{true,false}"
+        elif reader is parse_optional_int:
+            extra["metavar"] = "{N,none}"
+        elif field.name.endswith("_activation"):
+            extra["choices"] = sorted(ACTIVATIONS)
+        parser.add_argument(f"--{field.name}", help=f"{doc} (default {show(default)})", **extra)
+
+
+def parse_field(name: str, text: str) -> object:
+    """`text` read as Config field `name`, a ValueError naming the field if it cannot be."""
+    try:
+        value = flag_type(name)(text)
+    except argparse.ArgumentTypeError as err:
+        raise ValueError(f"--set {name}={text}: {err}") from None
+    if name.endswith("_activation") and value not in ACTIVATIONS:
+        raise ValueError(f"--set {name}={text}: expected one of {sorted(ACTIVATIONS)}")
+    return value

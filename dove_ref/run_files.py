@@ -1,0 +1,141 @@
+"""The files of a run directory: reading and writing them, and the checks that keep them one run's.
+
+    config.json     the Config, strict JSON: an infinite value is written as the string "inf" (or "-inf")
+    metrics.jsonl   one record per episode
+    summary.json    rewritten after every episode and at the end (`finished` says which)
+    checkpoint.npz  the agent after the last finished episode, tied to its task (checkpoint.py)
+    maps/epNNN.npz  the Figure 1 maps; *.png the figures of plots.plot_run
+
+A fresh run never mixes with an earlier one's files: it refuses a directory that holds a run unless
+told to overwrite it, and then removes that run's files first (`check_run_dir`, `clear_run`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from pathlib import Path
+
+from dove_ref.checkpoint import checkpoint_header
+from dove_ref.config import Config
+
+RUN_FILES = ("config.json", "metrics.jsonl", "summary.json", "checkpoint.npz", "checkpoint.npz.tmp")
+FIGURES = ("learning_curve.png", "fig1_*.png")
+"""The figures plots.plot_run writes into a run directory (glob patterns)."""
+
+
+def write_json(path: Path, data: object) -> None:
+    """Strict JSON (no NaN or Infinity), written atomically: a run stopped mid-write keeps the old file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+def config_to_json(cfg: Config) -> dict:
+    """`cfg.to_dict()` with infinite values as "inf" / "-inf" (strict JSON has no Infinity)."""
+    return {k: (("inf" if v > 0 else "-inf") if isinstance(v, float) and math.isinf(v) else v)
+            for k, v in cfg.to_dict().items()}
+
+
+def config_from_json(data: dict) -> Config:
+    """Inverse of `config_to_json`; also reads older files, which hold the bare Infinity that Python's
+    json module wrote (and reads) by default."""
+    floats = {f.name for f in dataclasses.fields(Config) if f.type == "float"}
+    return Config.from_dict({k: float(v) if k in floats and v in ("inf", "-inf") else v for k, v in data.items()})
+
+
+def read_config(run_dir: Path) -> Config | None:
+    """The Config in run_dir/config.json, or None if there is none."""
+    path = Path(run_dir) / "config.json"
+    return config_from_json(json.loads(path.read_text())) if path.exists() else None
+
+
+def read_records(run_dir: Path) -> list[dict]:
+    """The records of run_dir/metrics.jsonl (none if it does not exist)."""
+    path = Path(run_dir) / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def read_summary(run_dir: Path) -> dict | None:
+    """run_dir/summary.json, or None if there is none."""
+    path = Path(run_dir) / "summary.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def run_metric(run_dir: Path, metric: str) -> list[float]:
+    """`metric` in every episode of the run in `run_dir`: one key of its metrics.jsonl records."""
+    if not (Path(run_dir) / "metrics.jsonl").exists():
+        raise ValueError(f"{run_dir}: no metrics.jsonl; expected a run directory")
+    rows = read_records(run_dir)
+    if rows and metric not in rows[0]:
+        raise ValueError(f"metric {metric!r} is not in the records of {run_dir}; expected one of {sorted(rows[0])}")
+    return [float(row[metric]) for row in rows]
+
+
+def sweep_run_dir(out: Path, variant: str, seed: int) -> Path:
+    """Where a sweep in `out` keeps the run of (variant, seed): OUT/<variant>-seed<seed>."""
+    return Path(out) / f"{variant}-seed{seed}"
+
+
+def run_files(run_dir: Path) -> list[Path]:
+    """The files of a run in run_dir (RUN_FILES, maps/*.npz, FIGURES) that exist; other files are not a run's."""
+    run_dir = Path(run_dir)
+    found = [run_dir / name for name in RUN_FILES if (run_dir / name).exists()]
+    found += sorted((run_dir / "maps").glob("ep*.npz"))
+    return found + [p for pattern in FIGURES for p in sorted(run_dir.glob(pattern))]
+
+
+def clear_run(run_dir: Path) -> None:
+    """Remove the files of a run from run_dir (`run_files`), and maps/ if that leaves it empty."""
+    for path in run_files(run_dir):
+        path.unlink()
+    maps = Path(run_dir) / "maps"
+    if maps.is_dir() and not any(maps.iterdir()):
+        maps.rmdir()
+
+
+def config_differences(run: Config, given: Config, ignore: tuple[str, ...] = ("K",)) -> list[str]:
+    """'FIELD: X in the run, Y given' for every field (but `ignore`) in which the two Configs differ."""
+    return [f"{f.name}: {getattr(run, f.name)!r} in the run, {getattr(given, f.name)!r} given"
+            for f in dataclasses.fields(Config)
+            if f.name not in ignore and getattr(run, f.name) != getattr(given, f.name)]
+
+
+def check_resume(task: str, cfg: Config, run_dir: Path) -> int:
+    """Check that `cfg` can continue the run of `task` in run_dir; return its episodes done. ValueError
+    if there is no checkpoint, it is another task's, its Config differs in a field other than K, or
+    cfg.K is below the episodes done (config.json's K must cover metrics.jsonl)."""
+    path = Path(run_dir) / "checkpoint.npz"
+    if not path.exists():
+        raise ValueError(f"--resume: no checkpoint in {run_dir} (expected {path}); run without --resume to start it")
+    saved_task, saved, done = checkpoint_header(path)
+    summary = read_summary(run_dir) or {}
+    saved_task = saved_task or summary.get("task")  # older checkpoints do not hold their task
+    if saved_task is not None and saved_task != task:
+        raise ValueError(f"--resume: {run_dir} holds a run of {saved_task}, not {task}; resume it with {saved_task}'s "
+                         f"script, or give another --out")
+    differences = config_differences(saved, cfg)
+    if differences:
+        raise ValueError(f"--resume: the flags differ from the Config of the run in {run_dir} (only --episodes may): "
+                         + "; ".join(differences))
+    if cfg.K < done:
+        raise ValueError(f"--resume: the run in {run_dir} has {done} episodes; expected --episodes >= {done}, "
+                         f"got {cfg.K}")
+    return done
+
+
+def check_run_dir(task: str, cfg: Config, run_dir: Path, *, resume: bool, overwrite: bool) -> None:
+    """ValueError unless a run of `task` with `cfg` may write run_dir: a resume must continue the run
+    there (`check_resume`); a fresh run needs a directory without a run's files, or `overwrite`."""
+    if resume and overwrite:
+        raise ValueError("--resume continues the run in --out and --overwrite replaces it: give one of them")
+    if resume:
+        check_resume(task, cfg, run_dir)
+        return
+    found = run_files(run_dir)
+    if found and not overwrite:
+        names = ", ".join(sorted({p.relative_to(run_dir).parts[0] for p in found}))
+        raise ValueError(f"{run_dir} already holds a run ({names}); pass --resume to continue it, --overwrite to "
+                         f"replace it (its files are removed first), or give another --out")

@@ -1,0 +1,209 @@
+"""Sweeps: the same numbers as runs started alone, what a sweep does with the run directories it finds,
+and its command line, checked before any worker starts."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dove_ref import Config
+from dove_ref.run_files import read_config
+from dove_ref.runs import run
+from dove_ref.sweep import check_variants, main, parse_overrides, sweep, table
+from dove_ref.tasks import TASKS
+from tests.test_runs import ROOT, TINY, records, without_time
+
+SET = ["--set", *(f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}" for k, v in TINY.items())]
+"""TINY as the sweep's --set items."""
+
+
+def small(out: Path, *flags: str) -> list[str]:
+    """A sweep command of one tiny dve run of one episode into `out`, then `flags`."""
+    return ["sparse_pendulum", "--variants", "dve", "--seeds", "0", "--episodes", "1", "--workers", "1",
+            "--out", str(out), *SET, *flags]
+
+
+def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path, monkeypatch):
+    overrides = {"K": 2, **TINY}
+    summaries = sweep("sparse_pendulum", ["dove", "dve"], [0, 1], tmp_path / "sweep", overrides=overrides,
+                      workers=2)
+    assert [(s["variant"], s["seed"]) for s in summaries] == [("dove", 0), ("dove", 1), ("dve", 0), ("dve", 1)]
+    alone = run(TASKS["sparse_pendulum"], Config(**{**TINY, "K": 2, "seed": 1, "beta": 0.0}), tmp_path / "alone",
+                variant="dve", quiet=True)
+    assert alone["returns"] == summaries[3]["returns"]
+    assert without_time(records(tmp_path / "alone")) == without_time(records(tmp_path / "sweep" / "dve-seed1"))
+    assert summaries[0]["returns"] != summaries[1]["returns"]  # different seeds, different runs
+    again = sweep("sparse_pendulum", ["dove", "dve"], [0, 1], tmp_path / "sweep", overrides=overrides, workers=2)
+    assert again == summaries  # nothing re-ran: the summaries (with their timings) are the saved ones
+    rows = table(tmp_path / "sweep", summaries, "return").splitlines()
+    assert len(rows) == 2 + 4 and rows[5].startswith("| dve | 1 | ")
+    cells, returns = rows[5].split(" | "), summaries[3]["returns"]
+    assert cells[3] == " ".join(f"{r:.3g}" for r in returns) and cells[4] == f"{np.mean(returns):.3g}"
+    with pytest.raises(ValueError, match="metric 'no_such_key' is not in the records"):
+        table(tmp_path / "sweep", summaries, "no_such_key")
+
+
+def test_sweep_on_a_local_ray_instance(tmp_path):
+    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+    summaries = sweep("sparse_pendulum", ["dove"], [0], tmp_path, overrides={"K": 1, **TINY}, ray_address="local")
+    assert summaries[0]["finished"]
+
+
+def _children(pid: int) -> list[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(c) for c in path.read_text().split()] if path.exists() else []
+
+
+def _alive(pid: int) -> bool:
+    status = Path(f"/proc/{pid}/status")
+    return status.exists() and "\nState:\tZ" not in status.read_text()
+
+
+def test_workers_of_a_killed_sweep_stop(tmp_path):
+    """A sweep stopped by SIGTERM (not Ctrl-C, which reaches the whole process group) takes its
+    workers with it, instead of leaving them running and writing into the run directories."""
+    if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
+        pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
+    tiny = [f"{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
+    cmd = [sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
+           "--episodes", "500", "--workers", "1", "--out", str(tmp_path), "--set", *tiny]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
+    deadline = time.monotonic() + 120
+    while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
+        assert time.monotonic() < deadline and proc.poll() is None, "the sweep never got going"
+        time.sleep(0.2)
+    workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    assert workers, "no worker process found"
+    proc.terminate()
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 15
+    try:
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "the sweep's workers outlived it"
+    finally:  # a failing run must not leave them behind
+        for w in workers:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+
+
+def test_sweep_set_values_are_read_as_the_run_scripts_flags_and_checked_before_any_run(capsys, tmp_path):
+    task = TASKS["sparse_mountain_car"]
+    assert parse_overrides(task, ["value_hidden=128", "policy_hidden=32,16", "gamma=0.9", "B=50",
+                                  "clip_rollout_states=true", "N=none"]) == {
+        "value_hidden": (128,), "policy_hidden": (32, 16), "gamma": 0.9, "B": 50, "clip_rollout_states": True,
+        "N": None}
+    for item, message in (("bogus=1", "with a Config field, got 'bogus=1'"), ("gamma", "got 'gamma'"),
+                          ("gamma=2", "Config.gamma"),
+                          ("clip_rollout_states=yes", "--set clip_rollout_states=yes: expected true or false"),
+                          ("B=abc", "--set B=abc: expected an integer, got 'abc'"),
+                          ("model_hidden=abc", "--set model_hidden=abc: expected hidden widths"),
+                          ("N=many", "--set N=many: expected an integer or none")):
+        with pytest.raises(SystemExit):
+            main(["sparse_mountain_car", "--set", item, "--out", str(tmp_path)])
+        assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []  # nothing ran
+
+
+def test_the_sweep_command_prints_a_table_per_metric_and_names_a_wrong_one(capsys, tmp_path):
+    argv = ["sparse_pendulum", "--variants", "dve", "--seeds", "0", "--episodes", "1", "--workers", "1",
+            "--out", str(tmp_path), "--set", *(f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}"
+                                                for k, v in TINY.items())]
+    main([*argv, "--metric", "return", "sigma"])
+    out = capsys.readouterr().out
+    assert "| variant | seed | first reward episode | return per episode |" in out
+    assert "| sigma per episode |" in out and "\n| dve | 0 | " in out
+    with pytest.raises(SystemExit):  # after the (skipped, finished) run: nothing is lost
+        main([*argv, "--metric", "sigmaa"])
+    assert "metric 'sigmaa' is not in the records" in capsys.readouterr().err
+
+
+
+
+def test_a_sweep_continues_a_finished_run_to_more_episodes_and_refuses_another_config(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    sweep("sparse_pendulum", ["dve"], [0], out, overrides={"K": 1, **TINY}, workers=1)
+    grown = sweep("sparse_pendulum", ["dve"], [0], out, overrides={"K": 2, **TINY}, workers=1)
+    assert grown[0]["episodes"] == 2 and read_config(out / "dve-seed0").K == 2
+    run(TASKS["sparse_pendulum"], Config(**{**TINY, "K": 2, "beta": 0.0}), tmp_path / "alone", quiet=True)
+    assert without_time(records(out / "dve-seed0")) == without_time(records(tmp_path / "alone"))
+    with pytest.raises(ValueError, match=r"dve-seed0: B: 2 in the run, 3 given; model_steps: 3 in the run, 4 given"):
+        sweep("sparse_pendulum", ["dve"], [0], out, overrides={**TINY, "K": 2, "B": 3, "model_steps": 4}, workers=1)
+    with pytest.raises(ValueError, match="K: 2 episodes in the run, 1 given"):
+        sweep("sparse_pendulum", ["dve"], [0], out, overrides={**TINY, "K": 1}, workers=1)
+    (out / "dve-seed0" / "summary.json").unlink()  # as if stopped: the same message, from the parent process
+    with pytest.raises(SystemExit):
+        main(small(out, "B=3", "--episodes", "2"))
+    assert "dve-seed0: B: 2 in the run, 3 given" in capsys.readouterr().err
+    assert len(records(out / "dve-seed0")) == 2
+
+
+def test_set_refuses_seed_k_and_what_contradicts_a_variant(tmp_path, capsys):
+    task = TASKS["sparse_pendulum"]
+    for item, flag in (("seed=5", "--seeds"), ("K=2", "--episodes")):
+        with pytest.raises(ValueError, match=f"is set by {flag}, not --set"):
+            parse_overrides(task, [item])
+    for variants, overrides, match in ((["dve"], {"beta": 1.0}, "the variant dve has beta = 0.0"),
+                                       (["dove", "single"], {"M": 3}, "the variant single has M = 1"),
+                                       (["dove"], {"beta": 0.0}, "dove with beta = 0.0"),
+                                       (["dve"], {"M": 1}, "dve with beta = None and M = 1")):
+        with pytest.raises(ValueError, match=match):
+            check_variants(variants, overrides)
+    check_variants(["dove"], {"beta": 2.0, "M": 10})  # the README's probes: dove's own beta and M may change
+    check_variants(["dove", "dve"], {"M": 10})
+    with pytest.raises(SystemExit):
+        main(small(tmp_path, "beta=1"))  # small() sweeps dve
+    assert "beta=1.0: the variant dve has beta = 0.0" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--seeds", "0", "0"], "--seeds: 0 given more than once"),
+    (["--variants", "dve", "dve"], "--variants: dve given more than once"),
+    (["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0'"),
+    (["--workers", "0"], "argument --workers: expected an integer >= 1, got '0'"),
+    (["--workers", "-1"], "argument --workers: expected an integer >= 1, got '-1'"),
+])
+def test_sweep_arguments_are_checked_before_any_worker_starts(flags, message, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(small(tmp_path, *flags))
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sweep_plot_without_matplotlib_fails_before_any_worker_starts(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises ImportError
+    with pytest.raises(SystemExit):
+        main(small(tmp_path, "--plot"))
+    assert 'figures need matplotlib: pip install -e ".[plot]"' in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_sweep_plot_draws_the_runs_of_its_summary_and_names_a_directory_without_one(tmp_path, capsys):
+    pytest.importorskip("matplotlib", reason="matplotlib is not installed (pip install -e '.[plot]')")
+    from dove_ref import plots
+
+    sweep("sparse_pendulum", ["dove", "dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)
+    main(["sparse_pendulum", "--variants", "dve", "--seeds", "0", "--episodes", "1", "--out", str(tmp_path), *SET])
+    (tmp_path / "dove-seed0" / "metrics.jsonl").unlink()  # not a run of the latest command: not drawn
+    assert plots.plot_sweep(tmp_path).name == "learning_curves_return.png"
+    (tmp_path / "empty").mkdir()
+    for directory, message in ((tmp_path / "empty", "no summary.json; expected the --out directory of a sweep"),
+                               (tmp_path / "dve-seed0", "expected a sweep's list of run summaries, got a single run"),
+                               (tmp_path / "missing", "no such directory")):
+        with pytest.raises(SystemExit):
+            plots.main(["--sweep", str(directory)])
+        assert message in capsys.readouterr().err
+
+
+def test_a_table_of_a_task_without_a_goal_has_no_reward_column(tmp_path):
+    summaries = sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)
+    header, rule, row = table(tmp_path, summaries, "return", goal=False).splitlines()
+    assert header == "| variant | seed | return per episode | mean, last 3 | seconds |" and rule.count("|") == 6
+    assert row.count("|") == 6
