@@ -68,6 +68,14 @@ def check_number(
     return float(value)
 
 
+def check_rng(rng: object, name: str) -> np.random.Generator:
+    """`rng` if it is an np.random.Generator, else ValueError: never the global np.random, whose state any
+    other code may move."""
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"{name}: expected an np.random.Generator (np.random.default_rng(seed)), got {rng!r:.60}")
+    return rng
+
+
 def check_rows(x: np.ndarray, name: str) -> None:
     """Raise ValueError unless `x` is a batch (B, d) with B >= 1 (a mean over no rows has no value)."""
     if x.ndim != 2 or x.shape[0] == 0:

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_step
-from dove_ref.checks import check_loss
+from dove_ref.checks import check_int, check_loss, check_rng
 from dove_ref.memory import Memory
 from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, param_backward, predict
 from dove_ref.normalizer import fit_normalizer
@@ -87,6 +87,9 @@ def refit_normalizers(model: Params, memory: Memory, input_floor: np.ndarray, ta
 
 def minibatch_indices(rng: np.random.Generator, size: int, steps: int, batch: int) -> np.ndarray:
     """(steps, batch) indices into a dataset of `size`: consecutive epochs, each a fresh permutation."""
+    check_rng(rng, "minibatch_indices rng")
+    for name, value in (("size", size), ("steps", steps), ("batch", batch)):
+        check_int(value, f"minibatch_indices {name}", 1)
     epochs = -(-steps * batch // size)
     order = np.concatenate([rng.permutation(size) for _ in range(epochs)])
     return order[: steps * batch].reshape(steps, batch)
@@ -106,6 +109,8 @@ def fit_model(
     adam: dict[str, float],
 ) -> tuple[Params, AdamState, np.ndarray]:
     """Train every particle on eq. (1) for `steps` minibatch Adam steps. Returns losses (steps,)."""
+    if len(member_rngs) != model["W0"].shape[0]:  # one stream per particle
+        raise ValueError(f"fit_model: expected {model['W0'].shape[0]} member_rngs, got {len(member_rngs)}")
     model = refit_normalizers(model, memory, input_floor, target_floor)
     batch = min(batch_size, len(memory))
     # each particle its own batch order, from its own stream (section 5.1)

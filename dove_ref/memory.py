@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dove_ref.checks import as_f64, check_int, check_number
+from dove_ref.checks import as_f64, check_int, check_number, check_rng
 
 
 class Memory(NamedTuple):
@@ -75,6 +75,7 @@ def initial_states(
     floor and cap are per dimension, (n,) or scalars; unperturbed is a number of rows (0..batch_size)."""
     if len(memory) == 0:
         raise ValueError("initial_states: memory is empty; collect an episode first")
+    check_rng(rng, "initial_states rng")
     check_int(batch_size, "initial_states batch_size", 1)
     check_number(perturb_scale, "initial_states perturb_scale", 0.0, np.inf, open_high=True)
     if not (np.all(np.asarray(floor) >= 0) and np.all(np.isfinite(floor)) and np.all(np.asarray(cap) > 0)):

@@ -30,6 +30,7 @@ import numpy as np
 
 from dove_ref.activations import ACTIVATIONS, Activation, Scratch
 from dove_ref.blocks import as_lrd, for_blocks
+from dove_ref.checks import check_int, check_number, check_rng
 from dove_ref.normalizer import normalize_backward, normalize_forward
 
 Params = dict[str, np.ndarray]
@@ -79,6 +80,10 @@ def init_mlp(
     weights are multiplied by `last_layer_scale` (a small value makes the initial output nearly
     constant). `members=M` stacks M independently drawn networks on axis 0.
     """
+    check_rng(rng, "init_mlp rng")
+    if members is not None:
+        check_int(members, "init_mlp members", 1)
+    check_number(last_layer_scale, "init_mlp last_layer_scale", 0.0, np.inf, open_high=True)
     for name in (hidden_activation, output_activation):
         if name not in ACTIVATIONS:
             raise ValueError(f"unknown activation {name!r}; expected one of {sorted(ACTIVATIONS)}")
@@ -102,6 +107,9 @@ def init_mlp(
 
 
 def _check_input(params: Params, x: np.ndarray) -> None:
+    if not isinstance(x, np.ndarray) or x.dtype != np.float64:  # float64 inside; as_f64 casts at the boundary
+        raise ValueError(f"mlp input: expected a float64 NumPy array, got {type(x).__name__} "
+                         f"{getattr(x, 'dtype', '')}")
     W0 = params["W0"]
     if x.shape[-1:] != W0.shape[-2:-1]:
         raise ValueError(f"mlp input: expected last axis of size {W0.shape[-2]}, got shape {x.shape}")

@@ -14,7 +14,7 @@ import pytest
 from dove_envs import hopper, sparse_mountain_car, sparse_pendulum
 from gymnasium import spaces
 
-from dove_ref import adam, blocks, memory, normalizer, rollout, value
+from dove_ref import adam, blocks, ensemble, memory, mlp, normalizer, rollout, value
 from dove_ref.agent import DOVE
 from dove_ref.checks import DivergenceError, as_f64
 from dove_ref.config import Config
@@ -208,3 +208,25 @@ def test_overflowing_ucb_targets_stop_the_run_as_a_divergence():
 def test_env_functions_and_arguments_reject_what_would_give_a_wrong_number(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_networks_take_a_generator_and_float64_arrays_only():
+    rng = np.random.default_rng(0)
+    for kw, match in [({"rng": np.random}, r"init_mlp rng: expected an np\.random\.Generator"),
+                      ({"members": 0}, "init_mlp members: expected an integer >= 1, got 0"),
+                      ({"last_layer_scale": np.nan}, "init_mlp last_layer_scale")]:
+        with pytest.raises(ValueError, match=match):
+            mlp.init_mlp(**{"rng": rng, "sizes": (3, 4, 1), "hidden_activation": "tanh", **kw})
+    params = mlp.init_mlp(rng, (3, 4, 1), hidden_activation="tanh")
+    for x in ([[1.0, 2.0, 3.0]], np.ones((2, 3), np.float32)):
+        with pytest.raises(ValueError, match="mlp input: expected a float64 NumPy array"):
+            mlp.forward(params, x)
+    mem = memory.Memory.empty(2, 1).add(np.zeros((3, 2)), np.zeros((3, 1)), np.ones((3, 2)), np.zeros(3))
+    with pytest.raises(ValueError, match=r"initial_states rng: expected an np\.random\.Generator"):
+        memory.initial_states(mem, 0, 4, 1.0, 0.1)
+    with pytest.raises(ValueError, match="minibatch_indices size: expected an integer >= 1, got 0"):
+        ensemble.minibatch_indices(rng, 0, 3, 2)
+    _, model, _ = networks()
+    with pytest.raises(ValueError, match="fit_model: expected 2 member_rngs, got 1"):
+        ensemble.fit_model(model, adam.adam_init(model, mlp.trainable_keys(model)), mem, [rng], steps=1,
+                           batch_size=2, lr=1e-3, input_floor=np.ones(3), target_floor=np.ones(3), adam={})
