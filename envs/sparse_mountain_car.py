@@ -44,10 +44,16 @@ def dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     the float64 increment +-0.0015 - hill rounded to float32; the velocity and position updates and
     clips are float32. The result is returned as float64, so every state lies on the float32 grid.
     """
-    state = check_batch(state, 2, "mountain car dynamics: state [x, v]")
+    return _dynamics(check_batch(state, 2, "mountain car dynamics: state [x, v]"),
+                     check_batch(action, 1, "mountain car dynamics: action"))
+
+
+def _dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
+    # `dynamics` without its checks, for `step`, which has checked its action and keeps its own state
+    state = np.asarray(state, dtype=np.float64)
     x = state[..., 0].astype(np.float32)
     v = state[..., 1].astype(np.float32)
-    a = _force(check_batch(action, 1, "mountain car dynamics: action"))
+    a = _force(action)
     hill = 0.0025 * np.cos((3 * x).astype(np.float64))
     in_range = (a >= MIN_ACTION) & (a <= MAX_ACTION)
     increment = np.where(
@@ -168,7 +174,7 @@ class SparseMountainCarEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = check_action(action, (1,), "SparseMountainCar")
-        self.state = dynamics(self.state, a)
+        self.state = _dynamics(self.state, a)
         in_goal = bool(goal(self.state))
         r = float(_reward(self.state, a[0], self.ctrl_cost_weight))
         return self.state.astype(np.float32), r, False, False, {"in_goal": in_goal}

@@ -42,9 +42,15 @@ def dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     taken as float32 (the action space's dtype) and Pendulum-v1's `3.0 * u` is then a float32 product;
     everything else is float64. Vectorised over any leading batch shape.
     """
-    state = check_batch(state, 2, "pendulum dynamics: state [theta, theta_dot]")
+    return _dynamics(check_batch(state, 2, "pendulum dynamics: state [theta, theta_dot]"),
+                     check_batch(action, 1, "pendulum dynamics: action"))
+
+
+def _dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
+    # `dynamics` without its checks, for `step`, which has checked its action and keeps its own state
+    state = np.asarray(state, dtype=np.float64)
     th, thdot = state[..., 0], state[..., 1]
-    u = _torque(check_batch(action, 1, "pendulum dynamics: action"))
+    u = _torque(action)
     newthdot = thdot + (3 * G / (2 * L) * np.sin(th) + 3.0 / (M * L**2) * u) * DT
     newthdot = np.clip(newthdot, -MAX_SPEED, MAX_SPEED)
     newth = th + newthdot * DT
@@ -168,7 +174,7 @@ class SparsePendulumEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = check_action(action, (1,), "SparsePendulum")
         u = _torque(a)
-        self.state = dynamics(self.state, a)
+        self.state = _dynamics(self.state, a)
         in_goal = bool(goal(self.state))
         r = float(_reward(self.state, u, self.ctrl_cost_weight))
         self.last_u = float(u)
