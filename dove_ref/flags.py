@@ -31,6 +31,8 @@ def parse_widths(text: str) -> tuple[int, ...]:
     if not all(part.isdigit() for part in parts):  # '128,,64' is a typo, not (128, 64)
         raise argparse.ArgumentTypeError(
             f"expected hidden widths as comma-separated integers such as 128,128 ('' for none), got {text!r}")
+    if any(int(part) < 1 for part in parts):
+        raise argparse.ArgumentTypeError(f"expected hidden widths >= 1 such as 128,128, got {text!r}")
     return tuple(int(part) for part in parts)
 
 

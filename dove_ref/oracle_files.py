@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dove_ref.flags import parse_widths, positive_int
 from dove_ref.mlp import ACTIVATIONS
 from dove_ref.oracle_compare import compare, discrepancies
 
@@ -71,26 +72,6 @@ def load(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]
 
 
 # --- command line --------------------------------------------------------------------------------------
-def _widths(text: str) -> tuple[int, ...]:
-    try:
-        widths = tuple(int(w) for w in text.split(",") if w.strip())
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 32,32, got {text!r}") from err
-    if any(w < 1 for w in widths):
-        raise argparse.ArgumentTypeError(f"expected widths >= 1 such as 32,32, got {text!r}")
-    return widths
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from err
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
-
-
 def _load_expected(path: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     # a file without expected/* outputs would compare nothing and pass: refuse it like a wrong format_version
     case, expected = load(path)
@@ -109,8 +90,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out", required=True, help="output .npz path")
     for name, default in (("n", 3), ("m", 2), ("M", 3), ("B", 4), ("T", 3), ("batch", 5)):
-        p.add_argument(f"--{name}", type=_positive, default=default, help=f"(default {default})")
-    p.add_argument("--hidden", type=_widths, default=(8,), help="hidden widths, comma-separated (default 8)")
+        p.add_argument(f"--{name}", type=positive_int, default=default, help=f"(default {default})")
+    p.add_argument("--hidden", type=parse_widths, default=(8,), help="hidden widths, comma-separated (default 8)")
     p.add_argument("--activation", default="tanh", choices=sorted(ACTIVATIONS), help="(default tanh)")
     p = sub.add_parser("check", help="compare outputs saved by another implementation with a case's expected")
     p.add_argument("case", help="a file written by export")

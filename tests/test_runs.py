@@ -247,6 +247,7 @@ def test_bad_flags_are_argparse_errors_that_name_the_flag(tmp_path, capsys):
                            (["--model_hidden", "128,,64"], "argument --model_hidden: expected hidden widths as "
                                                            "comma-separated integers such as 128,128"),
                            (["--model_hidden", "(128, 128)"], "('' for none), got '(128, 128)'"),
+                           (["--model_hidden", "64,0"], "argument --model_hidden: expected hidden widths >= 1"),
                            (["--B", "abc"], "argument --B: expected an integer, got 'abc'"),
                            (["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0'"),
                            (["--model_activation", "sin"], "argument --model_activation: invalid choice"),
