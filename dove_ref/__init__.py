@@ -11,6 +11,7 @@ Module map (paper equation in brackets):
     rollout    ensemble rollouts, UCB objective, BPTT               [eqs. 2-5]
     value      optimistic value fitting                             [eq. 6]
     networks   the model, policy and value built from Config        [-]
+    iteration  policy_value_step: a policy step, then value steps   [eq. 6]
     agent      DOVE: act, train                                     [Algorithm 1]
 """
 

@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dove_ref.adam import AdamState, adam_init, adam_step
+from dove_ref.adam import AdamState, adam_init
 from dove_ref.checks import (
     action_box,
     as_f64,
@@ -35,11 +35,12 @@ from dove_ref.checks import (
 )
 from dove_ref.config import Config
 from dove_ref.ensemble import fit_model
+from dove_ref.iteration import policy_value_step
 from dove_ref.memory import Memory, initial_states
 from dove_ref.mlp import Params, forward, predict, trainable_keys
-from dove_ref.networks import init_model, init_policy, init_value, squash_penalty
-from dove_ref.rollout import StateBox, ucb_returns, ucb_rollout, ucb_rollout_backward
-from dove_ref.value import explained_variance, rescale_value_output, value_loop_gain, value_loss
+from dove_ref.networks import init_model, init_policy, init_value
+from dove_ref.rollout import StateBox, ucb_returns
+from dove_ref.value import explained_variance, rescale_value_output, value_loop_gain
 
 FIXED_AT_INIT = ("seed", "M", "model_hidden", "model_activation", "policy_hidden", "policy_activation",
                  "policy_init_scale", "value_hidden", "value_activation", "value_init_scale")
@@ -48,40 +49,6 @@ Config must keep (any other field is read where it is used)."""
 
 Progress = Callable[[str, int, int], None]
 """on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
-
-
-def policy_value_step(
-    policy: Params, value: Params, model: Params, policy_opt: AdamState, value_opt: AdamState,
-    s0: np.ndarray, cfg: Config, state_box: StateBox | None = None,
-) -> tuple[tuple[Params, Params, AdamState, AdamState], tuple[float, float, float]]:
-    """One iteration of Algorithm 1's inner loop on initial states s0 (B, n), eq. (6).
-
-    Policy step: ascend J = mean(ucb) by BPTT through the ensemble rollout (eqs. 2-5), minus the squash
-    penalty P of `networks.squash_penalty` (ours, Config.squash_penalty; skipped when it is 0).
-    Value steps (Config.value_steps of them): roll out again under the updated policy and descend
-    mean((V(s0) - ucb)^2), ucb fixed within a step and recomputed under the updated V for the next.
-    All rollouts clip their predicted states to `state_box` if given (Config.clip_rollout_states).
-    Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, the first value step's loss).
-    """
-    kw = {**cfg.rollout_kwargs, "state_box": state_box}
-    adam = cfg.adam_kwargs
-    out, cache = ucb_rollout(policy, model, value, s0, **kw)
-    J = check_loss(out.J, "policy objective J (eq. 5)", "in a policy step")
-    grads, _ = ucb_rollout_backward(policy, model, value, out, cache)
-    del cache  # T steps of activations, no longer needed
-    if cfg.squash_penalty > 0:
-        _, penalty_grads = squash_penalty(policy, s0, cfg.squash_penalty)
-        grads = {k: g - penalty_grads[k] for k, g in grads.items()}
-    ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J (- the squash penalty)
-    policy, policy_opt = adam_step(policy, ascent, policy_opt, lr=cfg.policy_lr, **adam)
-    losses = []
-    for _ in range(cfg.value_steps):
-        target = ucb_returns(policy, model, value, s0, **kw).ucb
-        check_loss(float(target.sum()), "UCB value target (eq. 5)", "in a value step")
-        loss, v_grads = value_loss(value, s0, target)
-        losses.append(check_loss(loss, "value loss (eq. 6)", "in a value step"))
-        value, value_opt = adam_step(value, v_grads, value_opt, lr=cfg.value_lr, **adam)
-    return (policy, value, policy_opt, value_opt), (J, float(out.sigma.mean()), losses[0])
 
 
 class DOVE:

@@ -140,7 +140,7 @@ def evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Every output of OUTPUT_KEYS for `case`, computed by dove_ref's own training functions.
 
     The value loss's target is the ucb of this case's rollout (same policy). In training,
-    `agent.policy_value_step` first takes the policy's Adam step on -(dJ - dP) and then fits V to the ucb of a
+    `iteration.policy_value_step` first takes the policy's Adam step on -(dJ - dP) and then fits V to the ucb of a
     second rollout under the *updated* policy: compose evaluate's pieces the same way to reproduce it.
     """
     check_case(case)

@@ -7,7 +7,7 @@ What it times, in one run (medians over --repeats repetitions after --warmup war
 
   peak        a 4096 x 4096 float64 matrix product A @ B (two different matrices: A.T @ A would
               dispatch to SYRK and do half the flops), the machine's reachable float64 GFLOP/s.
-  step        `agent.policy_value_step` (one policy step: ensemble rollout, BPTT, Adam; plus one value
+  step        `iteration.policy_value_step` (one policy step: ensemble rollout, BPTT, Adam; plus one value
               step: a second rollout under the updated policy, the value loss, Adam) at three sizes,
               each with two hidden layers of width H in all three networks and the project's default
               activations (model swish, policy tanh with a tanh-squashed output, value tanh):

@@ -1,6 +1,6 @@
 """The benchmark's PyTorch side: the same policy-plus-value step in PyTorch, timed in a child process.
 
-The step is `agent.policy_value_step` written with torch's autograd and `torch.optim.Adam` (float64, CPU),
+The step is `iteration.policy_value_step` written with torch's autograd and `torch.optim.Adam` (float64, CPU),
 from the same parameters, on the networks and rollout of `torch_dove`. `TorchProcess` runs the timings
 in one spawned child, so that neither library's idle threads compete with the other's work. torch is
 imported in the child only: the parent needs no torch to import this module.

@@ -15,9 +15,9 @@ from collections.abc import Callable
 import numpy as np
 
 from dove_ref.adam import adam_init
-from dove_ref.agent import policy_value_step
 from dove_ref.blocks import BLOCK_ELEMENTS
 from dove_ref.config import Config
+from dove_ref.iteration import policy_value_step
 from dove_ref.mlp import Params, trainable_keys
 from dove_ref.networks import init_model, init_policy, init_value
 
