@@ -113,6 +113,20 @@ def test_random_baseline_prints_a_line_per_seed():
     assert len(lines) == 2 and all("policy=random" in line and "mean_return=" in line for line in lines)
 
 
+def test_still_baseline_takes_the_action_box_centre(capsys):
+    """--policy still: zero torque leaves the pendulum hanging at rest, so every return is exactly 0 (with the
+    Box's low or high end instead it would swing and pay the control cost)."""
+    from tests.builders import load_example
+
+    baseline = load_example("random_baseline")
+    baseline.main(["sparse_pendulum", "--episodes", "2", "--seeds", "0", "3", "--policy", "still"])
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and all("policy=still" in line and "mean_return=0.000 " in line for line in lines)
+    assert baseline.baseline_returns("sparse_pendulum", 2, 0, "still") == [0.0, 0.0]
+    with pytest.raises(ValueError, match="policy: expected one of"):
+        baseline.baseline_returns("sparse_pendulum", 1, 0, "zero")
+
+
 def test_keep_freed_memory_takes_effect_under_glibc():
     """The examples' mallopt call (runs.keep_freed_memory) works where glibc is the C library."""
     assert keep_freed_memory() is (platform.libc_ver()[0] == "glibc")
