@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from dove_ref import DOVE, Config, DivergenceError, agent
+from dove_ref import DOVE, Config, DivergenceError
+from dove_ref import agent as agent_module
 from dove_ref.adam import adam_step
 from dove_ref.checkpoint import agent_state
 from dove_ref.iteration import policy_value_step
@@ -409,4 +410,4 @@ def test_a_replaced_config_takes_effect_everywhere_and_may_not_change_what_built
 
 def test_policy_value_step_keeps_its_old_import_path() -> None:
     """Moved from agent.py to iteration.py; `from dove_ref.agent import policy_value_step` is documented."""
-    assert agent.policy_value_step is policy_value_step
+    assert agent_module.policy_value_step is policy_value_step
