@@ -3,7 +3,9 @@
     python examples/benchmark.py                      # everything, about 3-5 minutes on 2 cores
     python examples/benchmark.py --sizes pendulum --repeats 9 --json bench.json
 
-What it times, in one run (medians over --repeats repetitions after --warmup warm-up runs):
+What it times, in one run (medians over --repeats repetitions after --warmup warm-up runs; with
+--rounds R, peak and step time NumPy and then PyTorch R times over, each round with its own warm-up,
+and pool each library's R x repeats times: on a shared machine a busy spell then slows both alike):
 
   peak        a 4096 x 4096 float64 matrix product A @ B (two different matrices: A.T @ A would
               dispatch to SYRK and do half the flops), the machine's reachable float64 GFLOP/s.
@@ -54,9 +56,10 @@ JSON: {"machine": {...}, "peak": {...}, "ufuncs": {"numpy": {"tanh_ns": ..., "ex
 same or null}, "step": [one object per size], "model": [...], "env": [...], "concurrent": [one object per
 size, with "copies" and "per_step_s" = median_s / copies]}.
 Every timed object has "size" (its name), "median_s", "min_s", "max_s", "spread" ((max - min) /
-median) and "times_s"; step objects also have "flops", "gflops", "frac_peak", "torch" (the same
-timing keys, or null), "ratio_numpy_torch" (or null), "check" (J and value loss of both), and
-"tanh_elements" and "exp_elements".
+median) and "times_s"; peak and step objects (and their "torch") also have "round_medians_s", the
+median of each round. Step objects also have "flops", "gflops", "frac_peak", "torch" (the same
+timing keys, or null), "ratio_numpy_torch" (or null), "round_ratios" (NumPy's median / PyTorch's in
+each round, or null), "check" (J and value loss of both), and "tanh_elements" and "exp_elements".
 """
 
 from __future__ import annotations
@@ -76,6 +79,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sizes", nargs="+", default=None, help="step sizes to run (pendulum hopper humanoid; default all)")
     p.add_argument("--repeats", type=int, default=5, help="timed repetitions per measurement (default 5)")
     p.add_argument("--warmup", type=int, default=1, help="untimed warm-up runs before them (default 1)")
+    p.add_argument("--rounds", type=int, default=1,
+                   help="peak and step: alternate NumPy's repetitions and PyTorch's this many times, and pool "
+                        "each library's times (default 1), so that on a shared machine both sample the same "
+                        "stretch of time")
     p.add_argument("--json", metavar="FILE", default=None, help="also write the results as JSON to FILE")
     p.add_argument("--no-torch", action="store_true", help="skip the PyTorch comparison even if torch is importable")
     p.add_argument("--threads", type=int, default=None,
@@ -96,8 +103,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--smoke", action="store_true",
                    help="tiny sizes everywhere (a run of a few seconds, for the tests; numbers mean nothing)")
     args = p.parse_args(argv)
-    if args.repeats < 1 or args.warmup < 0 or args.elementwise_threads < 1:
-        p.error("--repeats and --elementwise-threads must be >= 1, and --warmup >= 0")
+    if args.repeats < 1 or args.rounds < 1 or args.warmup < 0 or args.elementwise_threads < 1:
+        p.error("--repeats, --rounds and --elementwise-threads must be >= 1, and --warmup >= 0")
     return args
 
 
@@ -119,6 +126,7 @@ from benchmark_work import (  # noqa: E402
     STEP_SIZES,
     model_flops,
     numpy_step,
+    pooled,
     step_flops,
     step_inputs,
     step_transcendentals,
@@ -147,17 +155,28 @@ AGREE_RTOL = 1e-10
 # --- the parts ---------------------------------------------------------------------------------------
 
 
+def alternate(fn, torch_proc: TorchProcess | None, task: str, arg, args) -> tuple[dict, dict | None, dict | None]:
+    """fn's timing and then PyTorch's (task, arg), --rounds times: (NumPy's pooled times, PyTorch's or None,
+    PyTorch's first round, which holds what its worker returns besides times, or None)."""
+    mine, theirs = [], []
+    for _ in range(args.rounds):
+        mine.append(timed(fn, args.repeats, args.warmup))
+        if torch_proc is not None:
+            theirs.append(torch_proc.run(task, arg, args.repeats, args.warmup))
+    return pooled(mine), pooled(theirs) if theirs else None, theirs[0] if theirs else None
+
+
 def run_peak(args, torch_proc: TorchProcess | None) -> dict:
     n = 256 if args.smoke else PEAK_N
     rng = np.random.default_rng(0)
     A, B = rng.standard_normal((n, n)), rng.standard_normal((n, n))
     flops = 2 * n**3
-    res = {"size": f"{n}x{n}", "flops": flops, **timed(lambda: A @ B, args.repeats, args.warmup)}
+    mine, theirs, first = alternate(lambda: A @ B, torch_proc, "peak", n, args)
+    res = {"size": f"{n}x{n}", "flops": flops, **mine}
     res["gflops"] = flops / res["median_s"] / 1e9
-    if torch_proc is not None:
-        t = torch_proc.run("peak", n, args.repeats, args.warmup)
-        res["torch_gflops"] = flops / t["median_s"] / 1e9
-        res["torch_version"], res["torch_threads"] = t["version"], t["threads"]
+    if theirs is not None:
+        res["torch_gflops"] = flops / theirs["median_s"] / 1e9
+        res["torch_version"], res["torch_threads"] = first["version"], first["threads"]
     return res
 
 
@@ -176,13 +195,14 @@ def run_step(name: str, size: dict, args, torch_proc: TorchProcess | None, peak:
     res = {"size": name, **size, "flops": step_flops(**size), "tanh_elements": counts["tanh"],
            "exp_elements": counts["exp"]}
     J_np, _, loss_np = run_np()
-    res.update(timed(run_np, args.repeats, args.warmup))
+    mine, theirs, first = alternate(run_np, torch_proc, "step", size, args)
+    res.update(mine)
     res["gflops"] = res["flops"] / res["median_s"] / 1e9
     res["frac_peak"] = res["gflops"] / peak if peak else None
     res["torch"], res["ratio_numpy_torch"], res["check"] = None, None, {"J_numpy": J_np, "value_loss_numpy": loss_np}
-    if torch_proc is not None:
-        t = torch_proc.run("step", size, args.repeats, args.warmup)
-        J_t, loss_t = t.pop("J"), t.pop("value_loss")
+    res["round_ratios"] = None
+    if theirs is not None:
+        J_t, loss_t = first["J"], first["value_loss"]
         rel_J = abs(J_t - J_np) / max(abs(J_np), 1e-300)
         rel_loss = abs(loss_t - loss_np) / max(abs(loss_np), 1e-300)
         res["check"].update({"J_torch": J_t, "value_loss_torch": loss_t, "rel_diff_J": rel_J,
@@ -190,8 +210,9 @@ def run_step(name: str, size: dict, args, torch_proc: TorchProcess | None, peak:
         if not res["check"]["agree"]:
             print(f"WARNING {name}: NumPy and PyTorch disagree (J {rel_J:.1e}, value loss {rel_loss:.1e} relative)",
                   file=sys.stderr)
-        res["torch"] = t
-        res["ratio_numpy_torch"] = res["median_s"] / t["median_s"]
+        res["torch"] = theirs
+        res["ratio_numpy_torch"] = res["median_s"] / theirs["median_s"]
+        res["round_ratios"] = [a / b for a, b in zip(res["round_medians_s"], theirs["round_medians_s"], strict=True)]
     return res
 
 

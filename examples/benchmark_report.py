@@ -55,6 +55,15 @@ def timing(r: dict) -> str:
     return f"{ms(r['median_s'])} ({r['spread']:.0%})"
 
 
+def ratio(step: dict) -> str:
+    """NumPy/PyTorch of a step, with the range of the rounds' ratios when there were several."""
+    if not step["ratio_numpy_torch"]:
+        return "-"
+    rounds = step["round_ratios"]
+    spread = f" (rounds {min(rounds):.2f}-{max(rounds):.2f})" if len(rounds) > 1 else ""
+    return f"{step['ratio_numpy_torch']:.2f}{spread}"
+
+
 def percent(frac: float | None) -> str:
     return f"{frac:.0%}" if frac else "-"
 
@@ -76,7 +85,7 @@ def print_table(results: dict) -> None:
                  [[f"{r['size']} n={r['n']} m={r['m']} H={r['H']} M={r['M']} B={r['B']} T={r['T']}", timing(r),
                    f"{r['flops'] / 1e9:.2f}", f"{r['gflops']:.1f}", percent(r["frac_peak"]),
                    timing(r["torch"]) if r["torch"] else "-",
-                   f"{r['ratio_numpy_torch']:.2f}" if r["ratio_numpy_torch"] else "-"] for r in results["step"]])
+                   ratio(r)] for r in results["step"]])
     if results.get("ufuncs"):
         print_ufuncs(results["ufuncs"], results["step"])
     if results.get("model"):

@@ -44,10 +44,21 @@ def timed(fn: Callable, repeats: int, warmup: int, setup: Callable[[], object] |
     for _ in range(warmup):
         once()
     gc.collect()
-    times = [once() for _ in range(repeats)]
+    return summary([once() for _ in range(repeats)])
+
+
+def summary(times: list[float]) -> dict:
+    """The timing keys of `timed` for a list of wall times (s)."""
     med = float(np.median(times))
     return {"median_s": med, "min_s": min(times), "max_s": max(times),
-            "spread": (max(times) - min(times)) / med, "times_s": times}
+            "spread": (max(times) - min(times)) / med, "times_s": list(times)}
+
+
+def pooled(rounds: list[dict]) -> dict:
+    """One timed object from the rounds' (`timed` results): the timing keys over all their times, and
+    "round_medians_s", each round's median."""
+    return {**summary([t for r in rounds for t in r["times_s"]]),
+            "round_medians_s": [r["median_s"] for r in rounds]}
 
 
 # --- what is counted ---------------------------------------------------------------------------------

@@ -79,8 +79,8 @@ def test_help_describes_every_flag(capsys):
     with pytest.raises(SystemExit):
         bench.parse_args(["--help"])
     printed = " ".join(capsys.readouterr().out.split())  # argparse wraps the help lines
-    for flag in ("--sizes", "--repeats", "--warmup", "--json", "--no-torch", "--threads", "--elementwise-threads",
-                 "--parts", "--keep-memory", "--no-keep-memory", "--smoke"):
+    for flag in ("--sizes", "--repeats", "--rounds", "--warmup", "--json", "--no-torch", "--threads",
+                 "--elementwise-threads", "--parts", "--keep-memory", "--no-keep-memory", "--smoke"):
         assert flag in printed
     assert f"OPENBLAS_THREAD_TIMEOUT={bench.THREAD_TIMEOUT}" in printed and "numbers mean nothing" in printed
 
@@ -109,6 +109,37 @@ def test_smoke_run_with_torch_agrees_and_gives_the_ratio(tmp_path):
     check_timing(step["torch"], named=False)
     assert step["check"]["agree"], step["check"]
     assert step["ratio_numpy_torch"] == pytest.approx(step["median_s"] / step["torch"]["median_s"])
+
+
+def test_pooled_rounds_keep_every_time_and_each_round_median():
+    work = load_work()
+    rounds = [work.summary([3.0, 1.0, 2.0]), work.summary([10.0, 20.0, 30.0])]
+    merged = work.pooled(rounds)
+    assert merged["times_s"] == [3.0, 1.0, 2.0, 10.0, 20.0, 30.0]
+    assert merged["median_s"] == 6.5 and merged["min_s"] == 1.0 and merged["max_s"] == 30.0
+    assert merged["spread"] == pytest.approx(29.0 / 6.5)
+    assert merged["round_medians_s"] == [2.0, 20.0]
+
+
+def test_rounds_pool_the_repetitions_of_peak_and_step(tmp_path, capsys):
+    data = run_smoke(tmp_path, "--no-torch", "--parts", "peak", "step", "--rounds", "3")
+    (step,) = data["step"]
+    for obj in (data["peak"], step):
+        check_timing(obj)
+        assert len(obj["times_s"]) == 2 * 3 and len(obj["round_medians_s"]) == 3  # --repeats 2, three rounds
+        assert obj["median_s"] == float(np.median(obj["times_s"]))
+    assert step["round_ratios"] is None
+
+
+def test_rounds_alternate_with_torch_and_give_each_round_ratio(tmp_path, capsys):
+    pytest.importorskip("torch")
+    data = run_smoke(tmp_path, "--parts", "peak", "step", "--rounds", "2")
+    (step,) = data["step"]
+    assert len(data["peak"]["round_medians_s"]) == 2 and data["peak"]["torch_gflops"] > 0
+    assert len(step["torch"]["times_s"]) == 4 and step["check"]["agree"], step["check"]
+    expected = [a / b for a, b in zip(step["round_medians_s"], step["torch"]["round_medians_s"], strict=True)]
+    assert step["round_ratios"] == expected
+    assert f"(rounds {min(expected):.2f}-{max(expected):.2f})" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("size", ["tiny", "pendulum"])
