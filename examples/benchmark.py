@@ -41,8 +41,8 @@ and pool each library's R x repeats times: on a shared machine a busy spell then
                   python examples/benchmark.py --parts concurrent --threads 1
 
 The code: this script (the command line, the parts, the JSON), `benchmark_work.py` (the sizes, the
-step's inputs, what is counted, `timed`), `benchmark_torch.py` (the PyTorch step and its child process,
-on `torch_dove.py`'s networks, which `torch_oracle.py` uses too) and `benchmark_report.py` (the tables).
+step's inputs, what is counted, `timed`), `benchmark_torch.py` (the PyTorch step, its child process and the
+rounds, on `torch_dove.py`'s networks, which `torch_oracle.py` uses too) and `benchmark_report.py` (the tables).
 
 FLOPs are matmul FLOPs only (2 m k n per product), counted analytically for the products the step
 needs: forward products, and in the backward pass the weight and input gradients of the policy but
@@ -120,13 +120,12 @@ from concurrent.futures import ThreadPoolExecutor  # noqa: E402
 
 import numpy as np  # noqa: E402
 from benchmark_report import blas_threads, machine_info, ms, print_table  # noqa: E402
-from benchmark_torch import TorchProcess  # noqa: E402
+from benchmark_torch import TorchProcess, alternate  # noqa: E402
 from benchmark_work import (  # noqa: E402
     SMOKE_STEP_SIZES,
     STEP_SIZES,
     model_flops,
     numpy_step,
-    pooled,
     step_flops,
     step_inputs,
     step_transcendentals,
@@ -155,23 +154,12 @@ AGREE_RTOL = 1e-10
 # --- the parts ---------------------------------------------------------------------------------------
 
 
-def alternate(fn, torch_proc: TorchProcess | None, task: str, arg, args) -> tuple[dict, dict | None, dict | None]:
-    """fn's timing and then PyTorch's (task, arg), --rounds times: (NumPy's pooled times, PyTorch's or None,
-    PyTorch's first round, which holds what its worker returns besides times, or None)."""
-    mine, theirs = [], []
-    for _ in range(args.rounds):
-        mine.append(timed(fn, args.repeats, args.warmup))
-        if torch_proc is not None:
-            theirs.append(torch_proc.run(task, arg, args.repeats, args.warmup))
-    return pooled(mine), pooled(theirs) if theirs else None, theirs[0] if theirs else None
-
-
 def run_peak(args, torch_proc: TorchProcess | None) -> dict:
     n = 256 if args.smoke else PEAK_N
     rng = np.random.default_rng(0)
     A, B = rng.standard_normal((n, n)), rng.standard_normal((n, n))
     flops = 2 * n**3
-    mine, theirs, first = alternate(lambda: A @ B, torch_proc, "peak", n, args)
+    mine, theirs, first = alternate(lambda: A @ B, torch_proc, "peak", n, args.rounds, args.repeats, args.warmup)
     res = {"size": f"{n}x{n}", "flops": flops, **mine}
     res["gflops"] = flops / res["median_s"] / 1e9
     if theirs is not None:
@@ -195,7 +183,7 @@ def run_step(name: str, size: dict, args, torch_proc: TorchProcess | None, peak:
     res = {"size": name, **size, "flops": step_flops(**size), "tanh_elements": counts["tanh"],
            "exp_elements": counts["exp"]}
     J_np, _, loss_np = run_np()
-    mine, theirs, first = alternate(run_np, torch_proc, "step", size, args)
+    mine, theirs, first = alternate(run_np, torch_proc, "step", size, args.rounds, args.repeats, args.warmup)
     res.update(mine)
     res["gflops"] = res["flops"] / res["median_s"] / 1e9
     res["frac_peak"] = res["gflops"] / peak if peak else None

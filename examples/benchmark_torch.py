@@ -3,7 +3,8 @@
 The step is `iteration.policy_value_step` written with torch's autograd and `torch.optim.Adam` (float64, CPU),
 from the same parameters, on the networks and rollout of `torch_dove`. `TorchProcess` runs the timings
 in one spawned child, so that neither library's idle threads compete with the other's work. torch is
-imported in the child only: the parent needs no torch to import this module.
+imported in the child only: the parent needs no torch to import this module. `alternate` times a NumPy
+function and a child task in turn, round after round (benchmark.py's --rounds).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-from benchmark_work import step_inputs, timed, ufunc_block, ufunc_ns
+from benchmark_work import pooled, step_inputs, timed, ufunc_block, ufunc_ns
 
 from dove_ref.config import Config
 from dove_ref.mlp import Params
@@ -96,3 +97,16 @@ class TorchProcess:
 
     def close(self) -> None:
         self.pool.shutdown()
+
+
+def alternate(fn: Callable[[], object], torch_proc: TorchProcess | None, task: str, arg, rounds: int, repeats: int,
+              warmup: int) -> tuple[dict, dict | None, dict | None]:
+    """NumPy's fn timed, then PyTorch's (task, arg) in the child, `rounds` times over (benchmark.py's
+    --rounds): (fn's pooled times, PyTorch's or None, PyTorch's first round, which also holds what its
+    worker returns besides times, or None)."""
+    mine, theirs = [], []
+    for _ in range(rounds):
+        mine.append(timed(fn, repeats, warmup))
+        if torch_proc is not None:
+            theirs.append(torch_proc.run(task, arg, repeats, warmup))
+    return pooled(mine), pooled(theirs) if theirs else None, theirs[0] if theirs else None
