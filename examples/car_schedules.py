@@ -77,8 +77,10 @@ def load_car_run(run_dir: Path) -> tuple[DOVE, int]:
     if not path.exists():
         raise ValueError(f"{run_dir}: no checkpoint.npz; expected the directory of a sparse_mountain_car run")
     task, _, _ = checkpoint_header(path)
-    env = TASKS["sparse_mountain_car"].make_env()
-    agent = load_checkpoint(path, env.observation_space, env.action_space)
+    car_task = TASKS["sparse_mountain_car"]
+    env = car_task.make_env()
+    # with the task's projection of initial conditions, so that an agent trained further trains as the run did
+    agent = load_checkpoint(path, env.observation_space, env.action_space, car_task.project_states)
     records = read_records(run_dir)[: agent.episode]
     if task not in (None, "sparse_mountain_car") or agent.memory.dims != (2, 1) or not records:
         raise ValueError(f"{run_dir}: expected a sparse_mountain_car run of at least one episode")

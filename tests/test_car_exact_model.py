@@ -1,0 +1,126 @@
+"""examples/car_exact_model.py: the car's exact step as a particle, its VJP, and the continuation script."""
+
+import dataclasses
+import shutil
+
+import numpy as np
+import pytest
+from dove_envs import sparse_mountain_car as car
+from hypothesis import given
+from hypothesis import strategies as st
+
+import dove_ref.rollout
+from dove_ref.runs import run
+from dove_ref.tasks import TASKS
+from tests.builders import load_example, seeds
+from tests.gradcheck import RTOL, assert_grad_close, numerical_vjp
+from tests.test_runs import records, tiny_task
+
+
+def exact():
+    return load_example("car_exact_model")
+
+
+def test_the_exact_step_is_the_envs_step_to_float32_rounding():
+    rng = np.random.default_rng(0)
+    s = np.stack([rng.uniform(car.MIN_POSITION, car.MAX_POSITION, 4000), rng.uniform(-0.07, 0.07, 4000)], -1)
+    a = rng.uniform(-1.5, 1.5, (4000, 1))  # out-of-range actions too: both clip them
+    s[:100] = [car.MIN_POSITION + 0.01, -0.05]  # into the left wall: v is set to 0
+    s_next, r, _ = exact().exact_step(None, s[None], a[None])
+    env_next = car.dynamics(s, a)
+    assert np.abs(s_next[0] - env_next).max() < 2e-7
+    assert np.all(s_next[0, :100, 1] == 0.0) and np.all(env_next[:100, 1] == 0.0)
+    clear = np.abs(env_next[:, 0] - car.GOAL_POSITION) > 1e-6  # the indicator, away from rounding's reach
+    assert np.abs(r[0] - car.reward(s, a))[clear].max() < 1e-8
+    assert 0 < np.sum(r[0] > 0.5) < 4000  # both sides of the goal were drawn
+
+
+@given(seed=seeds, M=st.integers(1, 3), B=st.integers(1, 6))
+def test_the_exact_step_vjp_matches_central_differences_where_no_clip_applies(seed, M, B):
+    rng = np.random.default_rng(seed)
+    # |v + 0.0015 a - 0.0025 cos 3x| < 0.054 and -1.154 < x' < 0.354: no clip, no wall, no goal in reach of h
+    s = np.stack([rng.uniform(-1.1, 0.3, (M, B)), rng.uniform(-0.05, 0.05, (M, B))], -1)
+    a = rng.uniform(-0.95, 0.95, (M, B, 1))
+    ds, dr = rng.standard_normal((M, B, 2)), rng.standard_normal((M, B))
+    step = exact().exact_step
+
+    def pairing(s_, a_):
+        s_next, r, _ = step(None, s_, a_)
+        return np.sum(s_next * ds) + np.sum(r * dr)
+
+    d_s, d_a = exact().exact_step_input_backward(None, step(None, s, a)[2], ds, dr)
+    assert_grad_close(d_s, numerical_vjp(lambda x: pairing(x, a), s, np.array(1.0)), "exact step ds", RTOL)
+    assert_grad_close(d_a, numerical_vjp(lambda x: pairing(s, x), a, np.array(1.0)), "exact step da", RTOL)
+
+
+def test_the_exact_step_vjp_is_zero_through_a_clip_that_applied():
+    step, back = exact().exact_step, exact().exact_step_input_backward
+    ones = np.ones((1, 1, 2))
+    # an action past the Box: no gradient to it (the env clips it too)
+    _, da = back(None, step(None, np.array([[[-0.5, 0.0]]]), np.array([[[1.5]]]))[2], ones, np.ones((1, 1)))
+    assert da[0, 0, 0] == 0.0
+    # into the left wall: x' is clipped and v' set to 0, so nothing flows back from s'
+    ds, da = back(None, step(None, np.array([[[-1.19, -0.05]]]), np.array([[[-1.0]]]))[2], ones, np.zeros((1, 1)))
+    assert np.all(ds == 0.0) and da[0, 0, 0] == 0.0
+    # at full speed the velocity clip applies: ds' reaches x only through x' = x + v'
+    ds, da = back(None, step(None, np.array([[[-0.5, 0.07]]]), np.array([[[1.0]]]))[2], ones, np.zeros((1, 1)))
+    assert ds[0, 0].tolist() == [1.0, 0.0] and da[0, 0, 0] == 0.0
+
+
+def test_exact_models_swaps_the_rollouts_step_and_restores_it_on_an_error():
+    originals = (dove_ref.rollout.model_step, dove_ref.rollout.model_predict,
+                 dove_ref.rollout.model_step_input_backward)
+    with pytest.raises(RuntimeError, match="inside"):
+        with exact().exact_models():
+            assert dove_ref.rollout.model_step is exact().exact_step
+            raise RuntimeError("inside")
+    assert (dove_ref.rollout.model_step, dove_ref.rollout.model_predict,
+            dove_ref.rollout.model_step_input_backward) == originals
+
+
+@pytest.fixture(scope="module")
+def car_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("exact") / "run"
+    tiny = tiny_task("sparse_mountain_car")
+    # the tiny run barely moves from the start, so perturb_scale 30 for initial conditions that cross the left wall
+    # moving left (a quarter of them), where the car's projection (v = 0) and a plain clip to the Box differ:
+    # a continuation must project them as the run did
+    task = dataclasses.replace(tiny, config=dataclasses.replace(tiny.config, perturb_scale=30.0),
+                               project_states=TASKS["sparse_mountain_car"].project_states)
+    run(task, task.config, out, quiet=True)
+    return task, out
+
+
+def test_the_script_continues_a_run_on_exact_particles_and_leaves_the_run_alone(car_run, tmp_path, capsys):
+    _, out = car_run
+    before = (out / "checkpoint.npz").read_bytes()
+    exact().main([str(out), "--episodes", "2", "--set", "B=3", "--out", str(tmp_path / "continued")])
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == ["episode=4", "episode=5"]
+    # identical particles: eta has no spread, so sigma = sqrt(eps_sigma) = 1e-4
+    assert all(" sigma=0.0001 " in line for line in lines)
+    assert (out / "checkpoint.npz").read_bytes() == before
+    assert (tmp_path / "continued" / "checkpoint.npz").exists()
+
+
+def test_learned_continues_as_plain_dove_bit_for_bit(car_run, tmp_path, capsys):
+    task, out = car_run
+    exact().main([str(out), "--episodes", "1", "--learned", "--out", str(tmp_path / "continued")])
+    line = capsys.readouterr().out.split()
+    resumed = tmp_path / "resumed"
+    shutil.copytree(out, resumed)
+    run(task, dataclasses.replace(task.config, K=4), resumed, resume=True, quiet=True)
+    assert line[:2] == ["episode=4", f"goal_steps={records(resumed)[-1]['goal_steps']}"]
+    with np.load(tmp_path / "continued" / "checkpoint.npz") as ours, np.load(resumed / "checkpoint.npz") as theirs:
+        assert sorted(ours.files) == sorted(theirs.files)
+        different = [key for key in ours.files if not np.array_equal(ours[key], theirs[key])]
+    assert different == ["config"]  # K: the run's 3 here, 4 in the resumed run; every array is the same
+
+
+def test_a_continuation_that_diverges_stops_with_the_message(car_run, tmp_path, capsys):
+    _, out = car_run
+    with pytest.raises(SystemExit) as stop:
+        exact().main([str(out), "--episodes", "2", "--set", "divergence_factor=1e-9", "--out", str(tmp_path / "c")])
+    assert stop.value.code == 1
+    assert capsys.readouterr().out.startswith("stopped: policy objective J (eq. 5) = ")
+    assert not (tmp_path / "c").exists()
