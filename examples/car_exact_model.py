@@ -40,6 +40,7 @@ from dove_envs import sparse_mountain_car as car
 import dove_ref.rollout
 from dove_ref.checkpoint import save_checkpoint
 from dove_ref.checks import DivergenceError
+from dove_ref.flags import positive_int
 from dove_ref.mlp import Params
 from dove_ref.sweep import parse_overrides
 from dove_ref.tasks import TASKS
@@ -109,13 +110,15 @@ def exact_models() -> Iterator[None]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("run", type=Path, help="run directory of sparse_mountain_car (read only)")
-    parser.add_argument("--episodes", type=int, default=8, help="episodes to continue (default 8)")
+    parser.add_argument("run", type=Path, help="run directory of sparse_mountain_car (only read)")
+    parser.add_argument("--episodes", type=positive_int, default=8, help="episodes to continue, >= 1 (default 8)")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="Config changes, as examples/sweep.py's --set, e.g. unperturbed_fraction=1.0 B=100")
     parser.add_argument("--learned", action="store_true", help="keep the agent's learned models (plain DOVE)")
     parser.add_argument("--out", type=Path, help="directory to save the continued agent's checkpoint.npz in")
     args = parser.parse_args(argv)
+    if args.out is not None and args.out.resolve() == args.run.resolve():
+        parser.error(f"--out {args.out}: expected another directory than the run's, which is only read")
     try:
         agent, _ = load_car_run(args.run)
         agent.config = dataclasses.replace(agent.config, **parse_overrides(TASK, args.set))

@@ -124,3 +124,14 @@ def test_a_continuation_that_diverges_stops_with_the_message(car_run, tmp_path, 
     assert stop.value.code == 1
     assert capsys.readouterr().out.startswith("stopped: policy objective J (eq. 5) = ")
     assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("argv", [["--episodes", "0"], ["--set", "bogus=1"], ["--out", "RUN"], []])
+def test_bad_arguments_are_usage_errors_before_anything_runs(car_run, tmp_path, argv, capsys):
+    _, out = car_run
+    before = (out / "checkpoint.npz").read_bytes()
+    run_dir = out if argv else tmp_path  # [] : a directory without a run
+    with pytest.raises(SystemExit) as stop:
+        exact().main([str(run_dir), *[str(out) if arg == "RUN" else arg for arg in argv]])
+    assert stop.value.code == 2 and capsys.readouterr().out == ""
+    assert (out / "checkpoint.npz").read_bytes() == before
