@@ -18,6 +18,8 @@ MIN_POSITION = -1.2
 MAX_POSITION = 0.6
 MAX_SPEED = 0.07
 POWER = 0.0015
+HILL = 0.0025
+"""Weight of the hill term HILL cos(3x) that the velocity update subtracts (the original's literal 0.0025)."""
 GOAL_POSITION = 0.45
 START_POSITION = float(np.float32(-np.pi / 6))
 """The valley bottom x = -pi/6, rounded to float32 like every state of this env (-0.52359879...)."""
@@ -54,7 +56,7 @@ def _dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
     x = state[..., 0].astype(np.float32)
     v = state[..., 1].astype(np.float32)
     a = _force(action)
-    hill = 0.0025 * np.cos((3 * x).astype(np.float64))
+    hill = HILL * np.cos((3 * x).astype(np.float64))
     in_range = (a >= MIN_ACTION) & (a <= MAX_ACTION)
     increment = np.where(
         in_range,

@@ -42,6 +42,7 @@ from dove_ref.checkpoint import save_checkpoint
 from dove_ref.checks import DivergenceError
 from dove_ref.flags import positive_int
 from dove_ref.mlp import Params
+from dove_ref.runs import format_record
 from dove_ref.sweep import parse_overrides
 from dove_ref.tasks import TASKS
 
@@ -65,7 +66,7 @@ def exact_step(model: Params, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray,
     `model` is not used."""
     x, v = s[..., 0], s[..., 1]
     force = np.clip(a[..., 0], car.MIN_ACTION, car.MAX_ACTION)
-    v_free = v + force * car.POWER - 0.0025 * np.cos(3 * x)
+    v_free = v + force * car.POWER - car.HILL * np.cos(3 * x)
     v_next = np.clip(v_free, -car.MAX_SPEED, car.MAX_SPEED)
     x_free = x + v_next
     x_next = np.clip(x_free, car.MIN_POSITION, car.MAX_POSITION)
@@ -89,7 +90,7 @@ def exact_step_input_backward(model: Params, cache: ExactStepCache, ds_next: np.
     dx_free = ds_next[..., 0] * cache.position_free
     dv_next = ds_next[..., 1] * ~cache.wall + dx_free
     dv_free = dv_next * cache.velocity_free
-    dx = dx_free + dv_free * 0.0075 * np.sin(3 * cache.x)
+    dx = dx_free + dv_free * (3 * car.HILL) * np.sin(3 * cache.x)
     da = (dv_free * car.POWER - dr * 2 * car.CTRL_COST_WEIGHT * cache.force) * cache.action_free
     return np.stack([dx, dv_free], axis=-1), da[..., None]
 
@@ -135,9 +136,9 @@ def main(argv: list[str] | None = None) -> None:
                 print(f"stopped: {err}", flush=True)
                 raise SystemExit(1) from None
             sign, k = first_push(agent.memory.a[-record["steps"]:, 0])
-            print(f"episode={record['episode']} goal_steps={record['goal_steps']} first_push={sign:+.0f}x{k} "
-                  f"J={record['J']:.2f} sigma={record['sigma']:.4g} "
-                  f"explained_variance={record['explained_variance']:.3f}", flush=True)
+            line = {"episode": record["episode"], "goal_steps": record["goal_steps"], "first_push": f"{sign:+.0f}x{k}",
+                    **{key: record[key] for key in ("J", "sigma", "explained_variance")}}
+            print(format_record(line), flush=True)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         save_checkpoint(agent, args.out / "checkpoint.npz", task=TASK.name)
