@@ -5,7 +5,7 @@ end of the 200-step episode. Its goal steps (steps ending at x >= 0.45) are coun
 `dynamics`, from its start at rest. For a run, the first push of its last episode is the k steps before
 its action first has the other sign than its first action (or is 0); the run is then compared with the
 best schedule that begins with that push, over as many steps as the run's episodes have (200, or its
-Config.N if fewer; README, "Why the hold is short").
+Config.N if fewer; examples/probes.md, "Why the hold is short").
 
 With --value, each run's V is also set against what its policy really gets: at the states that the
 schedules (k, j = 0, 2, ..., 60) reach in the rollout's T steps, V(s) and the policy's discounted return in the env
