@@ -10,7 +10,8 @@ worker starts, each run directory is compared with the run asked for (`plan`): a
 same Config is skipped; one with fewer episodes than asked for (unfinished, or --episodes grew) is
 resumed; one of another Config (any field but K) is refused, naming the fields, and so is asking for
 fewer episodes than a run has. So a stopped sweep started again continues where it was. At the end,
-OUT/summary.json gathers the runs of this command and, with --plot, learning_curves_*.png shows the same runs.
+OUT/summary.json gathers the runs of this command, a table per --metric gives each run and
+each variant's mean over its seeds, and, with --plot, learning_curves_*.png shows the same runs.
 """
 
 from __future__ import annotations
@@ -180,10 +181,26 @@ def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bo
         values = run_metric(run_dir(out, summary["variant"], summary["seed"]), metric)
         first = f" {summary['first_reward_episode'] or '-'} |" if goal else ""
         per_episode = " ".join(f"{v:.3g}" for v in values) + (" (stopped: diverged)" if summary.get("stopped") else "")
-        tail = sum(values[-last:]) / len(values[-last:]) if values else float("nan")
-        rows.append(f"| {summary['variant']} | {summary['seed']} |{first} {per_episode} | {tail:.3g} | "
-                    f"{summary['seconds']:.0f} |")
+        rows.append(f"| {summary['variant']} | {summary['seed']} |{first} {per_episode} | "
+                    f"{_last_mean(values, last):.3g} | {summary['seconds']:.0f} |")
     return "\n".join(rows)
+
+
+def variant_table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
+    """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes, and its range."""
+    tails: dict[str, list[float]] = {}
+    for summary in summaries:
+        values = run_metric(run_dir(out, summary["variant"], summary["seed"]), metric)
+        tails.setdefault(summary["variant"], []).append(_last_mean(values, last))
+    rows = [f"| variant | runs | {metric}, mean of the last {last} episodes over the runs | lowest | highest |",
+            "|---|---|---|---|---|"]
+    rows += [f"| {variant} | {len(t)} | {sum(t) / len(t):.3g} | {min(t):.3g} | {max(t):.3g} |"
+             for variant, t in tails.items()]
+    return "\n".join(rows)
+
+
+def _last_mean(values: list[float], last: int) -> float:
+    return sum(values[-last:]) / len(values[-last:]) if values else float("nan")
 
 
 def _run_on_ray(args: list[tuple], address: str) -> None:
@@ -270,6 +287,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     try:  # a wrong key loses nothing: the runs are saved, and the same command prints at once
         for metric in args.metric:
             print(table(out, summaries, metric, goal=TASKS[args.task].goal), flush=True)
+            print(variant_table(out, summaries, metric), flush=True)
     except ValueError as err:
         parser.error(str(err))
     if args.plot:

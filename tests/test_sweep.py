@@ -14,7 +14,7 @@ import pytest
 from dove_ref import Config
 from dove_ref.run_files import read_config
 from dove_ref.runs import run
-from dove_ref.sweep import check_variants, main, parse_overrides, sweep, table
+from dove_ref.sweep import check_variants, main, parse_overrides, sweep, table, variant_table
 from dove_ref.tasks import TASKS
 from tests.test_runs import ROOT, TINY, records, without_time
 
@@ -44,6 +44,9 @@ def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path,
     assert len(rows) == 2 + 4 and rows[5].startswith("| dve | 1 | ")
     cells, returns = rows[5].split(" | "), summaries[3]["returns"]
     assert cells[3] == " ".join(f"{r:.3g}" for r in returns) and cells[4] == f"{np.mean(returns):.3g}"
+    dve_tails = [np.mean(s["returns"]) for s in summaries[2:]]  # 2 episodes each, so the last 3 are all of them
+    assert variant_table(tmp_path / "sweep", summaries, "return").splitlines()[3] == (
+        f"| dve | 2 | {np.mean(dve_tails):.3g} | {min(dve_tails):.3g} | {max(dve_tails):.3g} |")
     with pytest.raises(ValueError, match="metric 'no_such_key' is not in the records"):
         table(tmp_path / "sweep", summaries, "no_such_key")
 
@@ -119,6 +122,7 @@ def test_the_sweep_command_prints_a_table_per_metric_and_names_a_wrong_one(capsy
     out = capsys.readouterr().out
     assert "| variant | seed | first reward episode | return per episode |" in out
     assert "| sigma per episode |" in out and "\n| dve | 0 | " in out
+    assert "| variant | runs | sigma, mean of the last 3 episodes over the runs | lowest | highest |" in out
     with pytest.raises(SystemExit):  # after the (skipped, finished) run: nothing is lost
         main([*argv, "--metric", "sigmaa"])
     assert "metric 'sigmaa' is not in the records" in capsys.readouterr().err
