@@ -25,6 +25,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 from dove_ref.checkpoint import checkpoint_header
 from dove_ref.config import Config
 from dove_ref.flags import parse_field, positive_int
@@ -187,14 +189,15 @@ def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bo
 
 
 def variant_table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
-    """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes, and its range."""
+    """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes, and its range
+    (all nan if a run of the variant stopped before its first episode ended)."""
     tails: dict[str, list[float]] = {}
     for summary in summaries:
         values = run_metric(run_dir(out, summary["variant"], summary["seed"]), metric)
         tails.setdefault(summary["variant"], []).append(_last_mean(values, last))
     rows = [f"| variant | runs | {metric}, mean of the last {last} episodes over the runs | lowest | highest |",
             "|---|---|---|---|---|"]
-    rows += [f"| {variant} | {len(t)} | {sum(t) / len(t):.3g} | {min(t):.3g} | {max(t):.3g} |"
+    rows += [f"| {variant} | {len(t)} | {np.mean(t):.3g} | {np.min(t):.3g} | {np.max(t):.3g} |"  # nan-propagating
              for variant, t in tails.items()]
     return "\n".join(rows)
 

@@ -15,7 +15,7 @@ from dove_ref import Config
 from dove_ref.checkpoint import load_checkpoint
 from dove_ref.run_files import read_config
 from dove_ref.runs import Task, keep_freed_memory, main, run
-from dove_ref.sweep import sweep, table
+from dove_ref.sweep import sweep, table, variant_table
 from dove_ref.tasks import TASKS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -171,6 +171,7 @@ def test_a_diverging_run_stops_with_its_message_and_a_sweep_goes_on(tmp_path):
                       overrides={"K": 2, **TINY, "divergence_factor": 1e-12})
     assert summaries[0]["finished"] and summaries[0]["stopped"].startswith("policy objective J (eq. 5) = ")
     assert "| dve | 0 | - |  (stopped: diverged) |" in table(tmp_path / "sweep", summaries, "return")
+    assert variant_table(tmp_path / "sweep", summaries, "return").endswith("| dve | 1 | nan | nan | nan |")
 
 
 def test_elementwise_threads_give_the_same_run_bit_for_bit(tmp_path, capsys):

@@ -47,6 +47,11 @@ def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path,
     dve_tails = [np.mean(s["returns"]) for s in summaries[2:]]  # 2 episodes each, so the last 3 are all of them
     assert variant_table(tmp_path / "sweep", summaries, "return").splitlines()[3] == (
         f"| dve | 2 | {np.mean(dve_tails):.3g} | {min(dve_tails):.3g} | {max(dve_tails):.3g} |")
+    mixed = tmp_path / "mixed"  # seed 1 as if stopped in its first episode: no episode, so no mean and no range
+    for seed, text in ((0, (tmp_path / "sweep" / "dve-seed0" / "metrics.jsonl").read_text()), (1, "")):
+        (mixed / f"dve-seed{seed}").mkdir(parents=True)
+        (mixed / f"dve-seed{seed}" / "metrics.jsonl").write_text(text)
+    assert variant_table(mixed, summaries[2:], "return").endswith("| dve | 2 | nan | nan | nan |")
     with pytest.raises(ValueError, match="metric 'no_such_key' is not in the records"):
         table(tmp_path / "sweep", summaries, "no_such_key")
 
