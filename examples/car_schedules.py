@@ -10,13 +10,21 @@ Config.N if fewer; examples/probes.md, "Why the hold is short").
 With --value, each run's V is also set against what its policy really gets: at the states that the
 schedules (k, j = 0, 2, ..., 60) reach in the rollout's T steps, V(s) and the policy's discounted return in the env
 from s (to gamma^t < 1e-3). It prints their correlation and means, and the real T-step value (schedule
-rewards + gamma^T return) of the schedule that V ranks first (reward sums + gamma^T V) and of the best.
+rewards + gamma^T return) of the schedule that V ranks first (reward sums + gamma^T V) and of the best. For a
+push of all T steps to the left and one to the right, it prints both: how V ranks them (`push_left_value`,
+`push_right_value`) and what they are worth (`push_left_real`, `push_right_real`).
+
+With --every-episode, each run gets one such line per episode instead of one for its last.
 
     python examples/car_schedules.py                                            # the best schedules
     python examples/car_schedules.py runs/sweep-sparse_mountain_car/dove-seed*  # and each run's last episode
+    python examples/car_schedules.py --every-episode runs/sweep-sparse_mountain_car/dove-seed*
     python examples/car_schedules.py --value runs/sweep-sparse_mountain_car/dove-seed*
 
-Prints one `key=value` line per first push sign, then one per run directory (two with --value).
+Prints one `key=value` line per first push sign, then one per run directory (one per episode with
+--every-episode; one more with --value). A sign's line also gives `stops_after`, the steps of that push from
+rest after which the car first moves the other way, and `longest_push_over_half`, the longest first push
+whose best schedule has more than half of the episode's steps in the goal.
 """
 
 from __future__ import annotations
@@ -62,6 +70,25 @@ def best_schedule(sign: float, k: np.ndarray | int, max_j: int = 150,
     return int(steps[i]), int(kk[i]), int(jj[i])
 
 
+def stops_after(sign: float) -> int:
+    """The steps of a push with `sign` from rest after which the car's velocity first has the other sign."""
+    state = np.array([car.START_POSITION, 0.0])
+    for t in range(1, car.EPISODE_STEPS + 1):
+        state = car.dynamics(state, np.array([sign]))
+        if state[1] * sign < 0:
+            return t
+    raise ValueError(f"a push of {sign:+.0f} from rest never turns the car back")
+
+
+def longest_push_over_half(sign: float, max_k: int = 120, max_j: int = 150,
+                           episode_steps: int = car.EPISODE_STEPS) -> int:
+    """The longest first push k <= max_k with `sign` whose best schedule has more than half of the
+    `episode_steps` in the goal (0 if none has)."""
+    kk, jj = np.meshgrid(np.arange(1, max_k + 1), np.arange(max_j + 1), indexing="ij")
+    over = np.flatnonzero(schedule_goal_steps(sign, kk, jj, episode_steps).max(axis=1) > episode_steps / 2)
+    return int(over[-1]) + 1 if over.size else 0
+
+
 def first_push(actions: np.ndarray) -> tuple[float, int]:
     """(sign, k) of an episode's actions (steps,): the sign of the first action (+1 for 0) and the steps
     before an action has the other sign or is 0."""
@@ -70,9 +97,9 @@ def first_push(actions: np.ndarray) -> tuple[float, int]:
     return sign, int(off[0]) if off.size else len(actions)
 
 
-def load_car_run(run_dir: Path) -> tuple[DOVE, int]:
-    """The agent of a car run's checkpoint (after its last episode) and the steps of that episode (its
-    record's, in metrics.jsonl). ValueError if run_dir is not a car run of at least one episode."""
+def load_car_run(run_dir: Path) -> tuple[DOVE, list[int]]:
+    """The agent of a car run's checkpoint (after its last episode) and the steps of each of its episodes
+    (their records', in metrics.jsonl). ValueError if run_dir is not a car run of at least one episode."""
     path = run_dir / "checkpoint.npz"
     if not path.exists():
         raise ValueError(f"{run_dir}: no checkpoint.npz; expected the directory of a sparse_mountain_car run")
@@ -84,13 +111,15 @@ def load_car_run(run_dir: Path) -> tuple[DOVE, int]:
     records = read_records(run_dir)[: agent.episode]
     if task not in (None, "sparse_mountain_car") or agent.memory.dims != (2, 1) or not records:
         raise ValueError(f"{run_dir}: expected a sparse_mountain_car run of at least one episode")
-    return agent, records[-1]["steps"]
+    return agent, [record["steps"] for record in records]
 
 
-def last_episode(agent: DOVE, steps: int = car.EPISODE_STEPS) -> tuple[np.ndarray, int]:
-    """The actions (steps,) of a car run's last episode of `steps` steps, from its memory, and its goal steps."""
-    tail = slice(-steps, None)
-    return agent.memory.a[tail, 0], int(car.goal(agent.memory.s_next[tail]).sum())
+def episodes(agent: DOVE, steps: list[int]) -> Iterator[tuple[np.ndarray, int]]:
+    """The actions (steps[e],) and the goal steps of each episode e of a car run, from its memory, which
+    holds the episodes in turn."""
+    ends = np.cumsum(steps)
+    for start, end in zip(ends - steps, ends):
+        yield agent.memory.a[start:end, 0], int(car.goal(agent.memory.s_next[start:end]).sum())
 
 
 def policy_returns(agent: DOVE, states: np.ndarray, tol: float = 1e-3) -> np.ndarray:
@@ -117,15 +146,20 @@ def value_check(agent: DOVE, max_push: int = 60, every: int = 2) -> dict[str, fl
         returns.append(policy_returns(agent, s_T))
         reward_sums.append(sum(gamma**t * car.reward(s, a) for t, (s, a, _) in enumerate(steps)))
     v, ret, r = (np.concatenate(x) for x in (values, returns, reward_sums))
-    real = r + gamma**T * ret
+    real, seen = r + gamma**T * ret, r + gamma**T * v
+    left, right = 0, k.size  # k = j = 0: one push for all T steps, left in the first block, right in the second
     return {"corr_value_return": float(np.corrcoef(v, ret)[0, 1]), "mean_value": float(v.mean()),
-            "mean_return": float(ret.mean()), "value_pick_real": float(real[np.argmax(r + gamma**T * v)]),
-            "best_real": float(real.max())}
+            "mean_return": float(ret.mean()), "value_pick_real": float(real[np.argmax(seen)]),
+            "best_real": float(real.max()), "push_left_value": float(seen[left]),
+            "push_right_value": float(seen[right]), "push_left_real": float(real[left]),
+            "push_right_real": float(real[right])}
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", nargs="*", type=Path, help="run directories of sparse_mountain_car")
+    parser.add_argument("--every-episode", action="store_true",
+                        help="compare each episode of a run, not only its last")
     parser.add_argument("--value", action="store_true", help="also set each run's V against its real returns")
     args = parser.parse_args(argv)
     try:  # every directory is checked before the first line of output
@@ -134,13 +168,15 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(err))
     for sign in (-1.0, 1.0):
         goal_steps, k, j = best_schedule(sign, np.arange(1, 121))
-        print(f"best first_push={sign:+.0f} k={k} j={j} goal_steps={goal_steps}", flush=True)
+        print(f"best first_push={sign:+.0f} k={k} j={j} goal_steps={goal_steps} stops_after={stops_after(sign)} "
+              f"longest_push_over_half={longest_push_over_half(sign)}", flush=True)
     for run_dir, agent, steps in runs:
-        actions, goal_steps = last_episode(agent, steps)
-        sign, k = first_push(actions)
-        best, _, j = best_schedule(sign, k, episode_steps=steps)
-        print(f"run={run_dir} first_push={sign:+.0f} k={k} goal_steps={goal_steps} "
-              f"best_with_that_push={best} best_j={j}", flush=True)
+        numbered = list(enumerate(episodes(agent, steps), start=1))
+        for episode, (actions, goal_steps) in numbered if args.every_episode else numbered[-1:]:
+            sign, k = first_push(actions)
+            best, _, j = best_schedule(sign, k, episode_steps=len(actions))
+            print(f"run={run_dir} {f'episode={episode} ' if args.every_episode else ''}first_push={sign:+.0f} "
+                  f"k={k} goal_steps={goal_steps} best_with_that_push={best} best_j={j}", flush=True)
         if args.value:
             print(f"value run={run_dir} " + " ".join(f"{key}={x:.3f}" for key, x in value_check(agent).items()),
                   flush=True)

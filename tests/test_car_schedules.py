@@ -13,6 +13,7 @@ import pytest
 from dove_envs.sparse_mountain_car import START_POSITION
 
 from dove_ref.config import Config
+from dove_ref.mlp import predict
 from dove_ref.runs import run
 from tests.builders import load_example
 from tests.test_runs import records, tiny_task
@@ -53,9 +54,43 @@ def test_first_push_counts_the_steps_before_the_action_changes_sign():
 def test_the_script_prints_the_best_schedules_and_each_runs_last_episode(car_run):
     out = subprocess.run([sys.executable, str(ROOT / "examples" / "car_schedules.py"), str(car_run)],
                          capture_output=True, text=True, check=True).stdout.splitlines()
-    assert out[:2] == ["best first_push=-1 k=19 j=90 goal_steps=135", "best first_push=+1 k=1 j=20 goal_steps=133"]
+    assert out[:2] == ["best first_push=-1 k=19 j=90 goal_steps=135 stops_after=44 longest_push_over_half=65",
+                       "best first_push=+1 k=1 j=20 goal_steps=133 stops_after=44 longest_push_over_half=36"]
     assert out[2].startswith(f"run={car_run} first_push=")
     assert f" goal_steps={records(car_run)[-1]['goal_steps']} " in out[2]
+    every = subprocess.run([sys.executable, str(ROOT / "examples" / "car_schedules.py"), "--every-episode",
+                            str(car_run)], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert every[:2] == out[:2]
+    assert [line.split(" first_push=")[0] for line in every[2:]] == [
+        f"run={car_run} episode={record['episode']}" for record in records(car_run)]
+    assert all(f" goal_steps={record['goal_steps']} " in line for line, record in zip(every[2:], records(car_run)))
+    assert every[-1].replace(f" episode={len(records(car_run))}", "") == out[2]
+
+
+@pytest.mark.parametrize("sign", [-1.0, 1.0])
+def test_the_car_stops_after_the_steps_that_stops_after_gives(sign):
+    env = gym.make("dove_envs/SparseMountainCar-v0")
+    env.reset(seed=0)
+    velocities = [env.step(np.array([sign], dtype=np.float32))[0][1] for _ in range(100)]
+    k = load_schedules().stops_after(sign)
+    assert all(v * sign > 0 for v in velocities[: k - 1]) and velocities[k - 1] * sign < 0
+
+
+@pytest.mark.parametrize("sign", [-1.0, 1.0])
+def test_longer_first_pushes_than_the_longest_over_half_keep_at_most_half_of_the_episode(sign):
+    schedules = load_schedules()
+    k = schedules.longest_push_over_half(sign)
+    assert schedules.best_schedule(sign, k)[0] > 100
+    assert schedules.best_schedule(sign, np.arange(k + 1, 121))[0] <= 100
+
+
+def test_episodes_slices_the_memory_into_the_runs_episodes_in_turn():
+    a = np.array([[0.5], [-1.0], [1.0], [-0.2], [-0.3]])
+    s_next = np.array([[0.5, 0.0], [0.0, 0.0], [0.46, 0.0], [0.47, 0.0], [0.6, 0.0]])  # goal: x >= 0.45
+    agent = SimpleNamespace(memory=SimpleNamespace(a=a, s_next=s_next))
+    got = list(load_schedules().episodes(agent, [3, 2]))
+    assert [actions.tolist() for actions, _ in got] == [[0.5, -1.0, 1.0], [-0.2, -0.3]]
+    assert [goal_steps for _, goal_steps in got] == [2, 2]
 
 
 def test_policy_returns_equal_the_discounted_rewards_of_the_env_stepped_with_the_policy():
@@ -77,31 +112,46 @@ def test_the_value_check_prints_the_value_against_the_policys_returns(car_run, c
     line = capsys.readouterr().out.splitlines()[-1]
     assert line.startswith(f"value run={car_run} corr_value_return=")
     numbers = dict(item.split("=") for item in line.split()[2:])
-    assert list(numbers) == ["corr_value_return", "mean_value", "mean_return", "value_pick_real", "best_real"]
+    assert list(numbers) == ["corr_value_return", "mean_value", "mean_return", "value_pick_real", "best_real",
+                             "push_left_value", "push_right_value", "push_left_real", "push_right_real"]
     assert -1.0 <= float(numbers["corr_value_return"]) <= 1.0
+
+
+def full_push_by_hand(agent, sign: float) -> tuple[float, float, float]:
+    """(rewards + gamma^T V(s_T), rewards + gamma^T return, return) of a push `sign` for T steps from rest, the
+    return the policy's in the env from s_T, to gamma^t < 1e-3: the env stepped by hand."""
+    gamma, T = agent.config.gamma, agent.config.T
+    env = gym.make("dove_envs/SparseMountainCar-v0", max_episode_steps=None)
+    obs, _ = env.reset(seed=0)
+    head = ret = 0.0
+    for t in range(T):
+        obs, r, *_ = env.step(np.array([sign]))
+        head += gamma**t * r
+    value = head + gamma**T * float(predict(agent.value, obs.astype(np.float64)[None])[0, 0])
+    for t in range(int(np.ceil(np.log(1e-3) / np.log(gamma)))):
+        obs, r, *_ = env.step(agent.act(obs))
+        ret += gamma**t * r
+    return value, head + gamma**T * ret, ret
 
 
 def test_value_check_of_two_schedules_equals_the_env_stepped_by_hand(car_run):
     schedules = load_schedules()
     agent, _ = schedules.load_car_run(car_run)
     got = schedules.value_check(agent, max_push=0)  # k = j = 0: one sign for the first T steps, either sign
-    gamma, T = agent.config.gamma, agent.config.T
-    real, returns = [], []
-    for sign in (-1.0, 1.0):
-        env = gym.make("dove_envs/SparseMountainCar-v0", max_episode_steps=None)
-        obs, _ = env.reset(seed=0)
-        head = ret = 0.0
-        for t in range(T):
-            obs, r, *_ = env.step(np.array([sign]))
-            head += gamma**t * r
-        for t in range(int(np.ceil(np.log(1e-3) / np.log(gamma)))):
-            obs, r, *_ = env.step(agent.act(obs))
-            ret += gamma**t * r
-        real.append(head + gamma**T * ret)
-        returns.append(ret)
+    _, real, returns = zip(*(full_push_by_hand(agent, sign) for sign in (-1.0, 1.0)))
     assert got["best_real"] == pytest.approx(max(real), rel=1e-12, abs=1e-15)
     assert got["mean_return"] == pytest.approx(np.mean(returns), rel=1e-12, abs=1e-15)
     assert got["value_pick_real"] in [pytest.approx(x, rel=1e-12, abs=1e-15) for x in real]
+
+
+def test_value_check_ranks_a_full_push_either_way_as_the_env_stepped_by_hand(car_run):
+    schedules = load_schedules()
+    agent, _ = schedules.load_car_run(car_run)
+    got = schedules.value_check(agent, max_push=4)  # 9 schedules per sign, the full push first among them
+    for name, sign in (("left", -1.0), ("right", 1.0)):
+        value, real, _ = full_push_by_hand(agent, sign)
+        assert got[f"push_{name}_value"] == pytest.approx(value, rel=1e-12, abs=1e-15)
+        assert got[f"push_{name}_real"] == pytest.approx(real, rel=1e-12, abs=1e-15)
 
 
 def test_the_script_reads_a_run_of_shorter_episodes_against_schedules_of_as_many_steps(tmp_path, capsys):
