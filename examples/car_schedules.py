@@ -60,14 +60,22 @@ def schedule_goal_steps(sign: float, k: np.ndarray, j: np.ndarray, steps: int = 
     return sum(car.goal(s_next).astype(int) for _, _, s_next in schedule_steps(sign, k, j, steps))
 
 
+def best_per_push(sign: float, k: np.ndarray | int, max_j: int = 150,
+                  episode_steps: int = car.EPISODE_STEPS) -> tuple[np.ndarray, np.ndarray]:
+    """Goal steps (len(k),) of the best schedule with first push `sign` for each of the steps k, over j in
+    0..max_j and an episode of `episode_steps` steps, and that schedule's j (len(k),)."""
+    kk, jj = np.meshgrid(np.atleast_1d(k), np.arange(max_j + 1), indexing="ij")
+    steps = schedule_goal_steps(sign, kk, jj, episode_steps)
+    return steps.max(axis=1), steps.argmax(axis=1)
+
+
 def best_schedule(sign: float, k: np.ndarray | int, max_j: int = 150,
                   episode_steps: int = car.EPISODE_STEPS) -> tuple[int, int, int]:
     """(goal steps, k, j) of the best schedule with first push `sign` for one of the steps k, j in 0..max_j,
     over an episode of `episode_steps` steps."""
-    kk, jj = np.meshgrid(np.atleast_1d(k), np.arange(max_j + 1), indexing="ij")
-    steps = schedule_goal_steps(sign, kk, jj, episode_steps)
-    i = np.unravel_index(np.argmax(steps), steps.shape)
-    return int(steps[i]), int(kk[i]), int(jj[i])
+    steps, j = best_per_push(sign, k, max_j, episode_steps)
+    i = int(np.argmax(steps))
+    return int(steps[i]), int(np.atleast_1d(k)[i]), int(j[i])
 
 
 def stops_after(sign: float) -> int:
@@ -80,12 +88,10 @@ def stops_after(sign: float) -> int:
     raise ValueError(f"a push of {sign:+.0f} from rest never turns the car back")
 
 
-def longest_push_over_half(sign: float, max_k: int = 120, max_j: int = 150,
-                           episode_steps: int = car.EPISODE_STEPS) -> int:
-    """The longest first push k <= max_k with `sign` whose best schedule has more than half of the
-    `episode_steps` in the goal (0 if none has)."""
-    kk, jj = np.meshgrid(np.arange(1, max_k + 1), np.arange(max_j + 1), indexing="ij")
-    over = np.flatnonzero(schedule_goal_steps(sign, kk, jj, episode_steps).max(axis=1) > episode_steps / 2)
+def longest_push_over_half(best_steps: np.ndarray, episode_steps: int = car.EPISODE_STEPS) -> int:
+    """The longest first push k whose best schedule has more than half of the `episode_steps` in the goal (0 if
+    none has), from `best_steps` (K,), `best_per_push`'s goal steps for k = 1, ..., K."""
+    over = np.flatnonzero(best_steps > episode_steps / 2)
     return int(over[-1]) + 1 if over.size else 0
 
 
@@ -167,9 +173,10 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as err:
         parser.error(str(err))
     for sign in (-1.0, 1.0):
-        goal_steps, k, j = best_schedule(sign, np.arange(1, 121))
-        print(f"best first_push={sign:+.0f} k={k} j={j} goal_steps={goal_steps} stops_after={stops_after(sign)} "
-              f"longest_push_over_half={longest_push_over_half(sign)}", flush=True)
+        steps, js = best_per_push(sign, np.arange(1, 121))  # k = 1, ..., 120
+        i = int(np.argmax(steps))
+        print(f"best first_push={sign:+.0f} k={i + 1} j={js[i]} goal_steps={steps[i]} stops_after={stops_after(sign)} "
+              f"longest_push_over_half={longest_push_over_half(steps)}", flush=True)
     for run_dir, agent, steps in runs:
         numbered = list(enumerate(episodes(agent, steps), start=1))
         for episode, (actions, goal_steps) in numbered if args.every_episode else numbered[-1:]:

@@ -79,7 +79,7 @@ def test_the_car_stops_after_the_steps_that_stops_after_gives(sign):
 @pytest.mark.parametrize("sign", [-1.0, 1.0])
 def test_longer_first_pushes_than_the_longest_over_half_keep_at_most_half_of_the_episode(sign):
     schedules = load_schedules()
-    k = schedules.longest_push_over_half(sign)
+    k = schedules.longest_push_over_half(schedules.best_per_push(sign, np.arange(1, 121))[0])
     assert schedules.best_schedule(sign, k)[0] > 100
     assert schedules.best_schedule(sign, np.arange(k + 1, 121))[0] <= 100
 
