@@ -14,7 +14,9 @@ rewards + gamma^T return) of the schedule that V ranks first (reward sums + gamm
 push of all T steps to the left and one to the right, it prints both: how V ranks them (`push_left_value`,
 `push_right_value`) and what they are worth (`push_left_real`, `push_right_real`).
 
-With --every-episode, each run gets one such line per episode instead of one for its last.
+With --every-episode, each run gets one such line per episode instead of one for its last. A run's line also
+gives `first_goal_step`, the step (from 1) that first ends in the goal (0 if none), and `goal_exits`, how often
+the car leaves the goal after it: with no exit, the car stays from that step to the end of the episode.
 
     python examples/car_schedules.py                                            # the best schedules
     python examples/car_schedules.py runs/sweep-sparse_mountain_car/dove-seed*  # and each run's last episode
@@ -120,12 +122,18 @@ def load_car_run(run_dir: Path) -> tuple[DOVE, list[int]]:
     return agent, [record["steps"] for record in records]
 
 
-def episodes(agent: DOVE, steps: list[int]) -> Iterator[tuple[np.ndarray, int]]:
-    """The actions (steps[e],) and the goal steps of each episode e of a car run, from its memory, which
-    holds the episodes in turn."""
+def episodes(agent: DOVE, steps: list[int]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The actions (steps[e],) of each episode e of a car run and whether each of its steps ends in the goal
+    (steps[e],), from its memory, which holds the episodes in turn."""
     ends = np.cumsum(steps)
     for start, end in zip(ends - steps, ends):
-        yield agent.memory.a[start:end, 0], int(car.goal(agent.memory.s_next[start:end]).sum())
+        yield agent.memory.a[start:end, 0], car.goal(agent.memory.s_next[start:end])
+
+
+def goal_stretch(in_goal: np.ndarray) -> tuple[int, int]:
+    """The step (from 1) that first ends in the goal, 0 if none, and how often the car leaves the goal after it."""
+    first = int(np.argmax(in_goal)) + 1 if in_goal.any() else 0
+    return first, int(np.sum(in_goal[:-1] & ~in_goal[1:]))
 
 
 def policy_returns(agent: DOVE, states: np.ndarray, tol: float = 1e-3) -> np.ndarray:
@@ -179,11 +187,13 @@ def main(argv: list[str] | None = None) -> None:
               f"longest_push_over_half={longest_push_over_half(steps)}", flush=True)
     for run_dir, agent, steps in runs:
         numbered = list(enumerate(episodes(agent, steps), start=1))
-        for episode, (actions, goal_steps) in numbered if args.every_episode else numbered[-1:]:
+        for episode, (actions, in_goal) in numbered if args.every_episode else numbered[-1:]:
             sign, k = first_push(actions)
             best, _, j = best_schedule(sign, k, episode_steps=len(actions))
+            first_goal, exits = goal_stretch(in_goal)
             print(f"run={run_dir} {f'episode={episode} ' if args.every_episode else ''}first_push={sign:+.0f} "
-                  f"k={k} goal_steps={goal_steps} best_with_that_push={best} best_j={j}", flush=True)
+                  f"k={k} goal_steps={int(in_goal.sum())} best_with_that_push={best} best_j={j} "
+                  f"first_goal_step={first_goal} goal_exits={exits}", flush=True)
         if args.value:
             print(f"value run={run_dir} " + " ".join(f"{key}={x:.3f}" for key, x in value_check(agent).items()),
                   flush=True)

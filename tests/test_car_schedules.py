@@ -64,6 +64,9 @@ def test_the_script_prints_the_best_schedules_and_each_runs_last_episode(car_run
     assert [line.split(" first_push=")[0] for line in every[2:]] == [
         f"run={car_run} episode={record['episode']}" for record in records(car_run)]
     assert all(f" goal_steps={record['goal_steps']} " in line for line, record in zip(every[2:], records(car_run)))
+    assert all(line.split(" best_j=")[1].split(" ", 1)[1].startswith("first_goal_step=") for line in every[2:])
+    assert all(line.endswith(" first_goal_step=0 goal_exits=0") for line, record in zip(every[2:], records(car_run))
+               if record["goal_steps"] == 0)
     assert every[-1].replace(f" episode={len(records(car_run))}", "") == out[2]
 
 
@@ -90,7 +93,17 @@ def test_episodes_slices_the_memory_into_the_runs_episodes_in_turn():
     agent = SimpleNamespace(memory=SimpleNamespace(a=a, s_next=s_next))
     got = list(load_schedules().episodes(agent, [3, 2]))
     assert [actions.tolist() for actions, _ in got] == [[0.5, -1.0, 1.0], [-0.2, -0.3]]
-    assert [goal_steps for _, goal_steps in got] == [2, 2]
+    assert [in_goal.tolist() for _, in_goal in got] == [[True, False, True], [True, True]]
+
+
+@pytest.mark.parametrize("in_goal,expected", [
+    ([False, False, True, True, True], (3, 0)),  # in from step 3 to the end
+    ([True, False, True, True, False], (1, 2)),
+    ([False, False], (0, 0)),
+    ([False, True, False], (2, 1)),
+])
+def test_goal_stretch_gives_the_first_step_in_the_goal_and_the_exits_after_it(in_goal, expected):
+    assert load_schedules().goal_stretch(np.array(in_goal)) == expected
 
 
 def test_policy_returns_equal_the_discounted_rewards_of_the_env_stepped_with_the_policy():
