@@ -14,9 +14,9 @@ rewards + gamma^T return) of the schedule that V ranks first (reward sums + gamm
 push of all T steps to the left and one to the right, it prints both: how V ranks them (`push_left_value`,
 `push_right_value`) and what they are worth (`push_left_real`, `push_right_real`).
 
-With --every-episode, each run gets one such line per episode instead of one for its last. A run's line also
-gives `first_goal_step`, the step (from 1) that first ends in the goal (0 if none), and `goal_exits`, how often
-the car leaves the goal after it: with no exit, the car stays from that step to the end of the episode.
+A run's line also gives the episode's `first_goal_step`, the step (from 1) that first ends in the goal (0 if
+none), and `goal_exits`, how often the car leaves the goal after it: with none, the car stays from that step to
+the end of the episode. With --every-episode, each run gets one such line per episode instead of one for its last.
 
     python examples/car_schedules.py                                            # the best schedules
     python examples/car_schedules.py runs/sweep-sparse_mountain_car/dove-seed*  # and each run's last episode

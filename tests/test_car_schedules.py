@@ -1,6 +1,7 @@
 """examples/car_schedules.py: bang-bang schedules of the sparse mountain car, and a run's first push."""
 
 import dataclasses
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -64,7 +65,7 @@ def test_the_script_prints_the_best_schedules_and_each_runs_last_episode(car_run
     assert [line.split(" first_push=")[0] for line in every[2:]] == [
         f"run={car_run} episode={record['episode']}" for record in records(car_run)]
     assert all(f" goal_steps={record['goal_steps']} " in line for line, record in zip(every[2:], records(car_run)))
-    assert all(line.split(" best_j=")[1].split(" ", 1)[1].startswith("first_goal_step=") for line in every[2:])
+    assert all(re.search(r" best_j=\d+ first_goal_step=\d+ goal_exits=\d+$", line) for line in every[2:])
     assert all(line.endswith(" first_goal_step=0 goal_exits=0") for line, record in zip(every[2:], records(car_run))
                if record["goal_steps"] == 0)
     assert every[-1].replace(f" episode={len(records(car_run))}", "") == out[2]
