@@ -40,7 +40,7 @@ from dove_ref.memory import Memory, initial_states
 from dove_ref.mlp import Params, forward, predict, trainable_keys
 from dove_ref.networks import init_model, init_policy, init_value
 from dove_ref.rollout import StateBox, ucb_returns
-from dove_ref.value import explained_variance, rescale_value_output, value_loop_gain
+from dove_ref.value import explained_variance, polyak_average, rescale_value_output, value_loop_gain
 
 FIXED_AT_INIT = ("seed", "M", "model_hidden", "model_activation", "policy_hidden", "policy_activation",
                  "policy_init_scale", "value_hidden", "value_activation", "value_init_scale")
@@ -78,6 +78,7 @@ class DOVE:
         self.model_opt = adam_init(self.model, trainable_keys(self.model))
         self.policy_opt = adam_init(self.policy, trainable_keys(self.policy))
         self.value_opt = adam_init(self.value, trainable_keys(self.value))
+        self.value_target: Params | None = None  # V' of Config.value_target_tau < 1, made by `improve`
         self.memory = Memory.empty(n, m)
         self.episode = 0
         self.action_half_range = half_range
@@ -204,6 +205,8 @@ class DOVE:
         stats = np.empty((cfg.B, 3))
         reward_scale = max(float(np.abs(self.memory.r).max()), cfg.reward_std_floor)
         bound = cfg.divergence_factor * reward_scale / (1.0 - cfg.gamma)  # Config.divergence_factor
+        # the slow copy V' of Config.value_target_tau (None: the targets use V), started from V
+        slow = None if cfg.value_target_tau == 1.0 else self.value if self.value_target is None else self.value_target
         for b in range(cfg.B):
             s0 = self.initial_states()
             if b == 0:  # V's output scale follows its targets (see value.rescale_value_output)
@@ -212,15 +215,21 @@ class DOVE:
                 mean = check_loss(float(target.mean()), "the mean UCB target (eq. 5)", where)
                 std = check_loss(max(float(target.std()), cfg.value_std_floor), "the UCB targets' std", where)
                 self.value = rescale_value_output(self.value, mean, std)
+                if slow is not None:
+                    slow = rescale_value_output(slow, mean, std)
             (self.policy, self.value, self.policy_opt, self.value_opt), stats[b] = policy_value_step(
-                self.policy, self.value, self.model, self.policy_opt, self.value_opt, s0, cfg, self.state_box
+                self.policy, self.value, self.model, self.policy_opt, self.value_opt, s0, cfg, self.state_box,
+                value_target=slow,
             )
+            if slow is not None:
+                slow = polyak_average(slow, self.value, cfg.value_target_tau)
             check_bounded(stats[b, 0], bound, "policy objective J (eq. 5)",
                           f"in policy step {b + 1} of episode {self.episode + 1}",
                           f"divergence_factor {cfg.divergence_factor:g} x max(|r| in memory, reward_std_floor) "
                           f"{reward_scale:.4g} / (1 - gamma) (a smaller value_lr or beta may keep J bounded)")
             if on_progress is not None and (b + 1) % 10 == 0:
                 on_progress("policy", b + 1, cfg.B)
+        self.value_target = slow
         J, sigma, v_loss = stats.mean(axis=0)
         # V against fresh targets on the last batch (no new draw: the RNG streams are untouched)
         fresh = ucb_returns(self.policy, self.model, self.value, s0, **self.rollout_kwargs)

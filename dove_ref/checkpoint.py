@@ -1,11 +1,11 @@
 """Checkpoints: the agent's whole state as one flat `.npz`, written atomically, restored bit for bit.
 
 A checkpoint holds everything that the rest of a run depends on: the three networks (keys as in the
-oracle, `policy/W0`, `model/in_std`, ...), the three Adam states (`opt/{net}/m/{key}`, `.../v/...`,
-`opt/{net}/step`), memory (`memory/s`, ...), the state of every RNG stream (`rng/{name}`, JSON), the
-episode counter and the Config (JSON), and the name of the task it is a run of (`task`, written by
-`runs`; absent in older checkpoints). A run resumed from it gives the same numbers, bit for bit, as
-the run that was not interrupted.
+oracle, `policy/W0`, `model/in_std`, ...), V's slow copy if it has one (`value_target/...`), the three
+Adam states (`opt/{net}/m/{key}`, `.../v/...`, `opt/{net}/step`), memory (`memory/s`, ...), the state of
+every RNG stream (`rng/{name}`, JSON), the episode counter and the Config (JSON), and the name of the
+task it is a run of (`task`, written by `runs`; absent in older checkpoints). A run resumed from it
+gives the same numbers, bit for bit, as the run that was not interrupted.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ def agent_state(agent: DOVE) -> dict[str, np.ndarray]:
     }
     for net, params in agent.networks().items():
         state.update({f"{net}/{k}": v for k, v in params.items()})
+    if agent.value_target is not None:  # Config.value_target_tau < 1 only, so older checkpoints still load
+        state.update({f"value_target/{k}": v for k, v in agent.value_target.items()})
     for net, opt in agent.optimisers().items():
         state.update({f"opt/{net}/m/{k}": v for k, v in opt.m.items()})
         state.update({f"opt/{net}/v/{k}": v for k, v in opt.v.items()})
@@ -65,6 +67,7 @@ def restore_agent(
     config = Config.from_dict(json.loads(str(state["config"])))
     agent = DOVE(observation_space, action_space, config, project_states=project_states)
     agent.policy, agent.value, agent.model = (_sub(state, f"{net}/") for net in ("policy", "value", "model"))
+    agent.value_target = _sub(state, "value_target/") or None
     for net in ("policy", "value", "model"):
         opt = AdamState(_sub(state, f"opt/{net}/m/"), _sub(state, f"opt/{net}/v/"), int(state[f"opt/{net}/step"]))
         setattr(agent, f"{net}_opt", opt)

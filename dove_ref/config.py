@@ -110,6 +110,12 @@ class Config:
     under the V that the previous one left; 1 (default): one, as Algorithm 1. On the car, with 5, V's
     explained variance had medians of 0.67-0.75 per seed (with 1: -0.26 to 0.34) and every seed found
     the goal (examples/probes.md, "More value steps")."""
+    value_target_tau: float = 1.0
+    """Ours, not the paper's: the value targets' V(s_T) (eqs. 3-5 in eq. 6) is a slow copy V' of V, moved
+    V' <- (1 - tau) V' + tau V after each iteration (value.polyak_average), as fitted value iteration
+    holds the previous V still; the policy step always uses V. 1 (default): V itself, as Algorithm 1.
+    Reacher-v5's task has 0.01: with 1, V and the policy can chase each other to full torque within one
+    episode's training (README, "Reacher-v5")."""
     value_init_scale: float = 1e-2
     """Scale of the value's last-layer weights at init (V starts near 0)."""
     value_std_floor: float = 1.0
@@ -165,6 +171,8 @@ class Config:
             raise ValueError(
                 f"Config.unperturbed_fraction: expected a value in [0, 1], got {self.unperturbed_fraction!r}"
             )
+        if not 0.0 < self.value_target_tau <= 1.0:
+            raise ValueError(f"Config.value_target_tau: expected a value in (0, 1], got {self.value_target_tau!r}")
         for name in ("perturb_scale", "squash_penalty"):
             if not 0.0 <= getattr(self, name) < float("inf"):
                 raise ValueError(f"Config.{name}: expected a finite value >= 0, got {getattr(self, name)!r}")

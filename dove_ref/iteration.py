@@ -2,6 +2,7 @@
 
     policy step: theta <- Adam ascent on J - P,  J = 1/B sum_b ucb_b  (eqs. 2-5, by BPTT through the rollout)
     value step:  nu <- Adam descent on 1/B sum_b (V(s0_b) - ucb_b)^2, ucb under the updated policy   (eq. 6)
+                 (ucb's bootstrap from a slow copy V' of V if Config.value_target_tau < 1; ours)
 
 P is our squash penalty (`networks.squash_penalty`, Config.squash_penalty; not the paper's). `DOVE.improve`
 calls this B times per episode on fresh initial states; the benchmark times it, and the oracle's README
@@ -23,7 +24,7 @@ from dove_ref.value import value_loss
 
 def policy_value_step(
     policy: Params, value: Params, model: Params, policy_opt: AdamState, value_opt: AdamState,
-    s0: np.ndarray, cfg: Config, state_box: StateBox | None = None,
+    s0: np.ndarray, cfg: Config, state_box: StateBox | None = None, value_target: Params | None = None,
 ) -> tuple[tuple[Params, Params, AdamState, AdamState], tuple[float, float, float]]:
     """One iteration of Algorithm 1's inner loop on initial states s0 (B, n), eq. (6).
 
@@ -31,7 +32,9 @@ def policy_value_step(
     penalty P of `networks.squash_penalty` (ours, Config.squash_penalty; skipped when it is 0).
     Value steps (Config.value_steps of them): roll out again under the updated policy and descend
     mean((V(s0) - ucb)^2), ucb fixed within a step and recomputed under the updated V for the next.
-    All rollouts clip their predicted states to `state_box` if given (Config.clip_rollout_states).
+    The value targets' V(s_T) is `value_target` if given (the slow copy of Config.value_target_tau; the
+    caller moves it), else V. All rollouts clip their predicted states to `state_box` if given
+    (Config.clip_rollout_states).
     Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, the first value step's loss).
     """
     kw = {**cfg.rollout_kwargs, "state_box": state_box}
@@ -47,7 +50,7 @@ def policy_value_step(
     policy, policy_opt = adam_step(policy, ascent, policy_opt, lr=cfg.policy_lr, **adam)
     losses = []
     for _ in range(cfg.value_steps):
-        target = ucb_returns(policy, model, value, s0, **kw).ucb
+        target = ucb_returns(policy, model, value if value_target is None else value_target, s0, **kw).ucb
         check_loss(float(target.sum()), "UCB value target (eq. 5)", "in a value step")
         loss, v_grads = value_loss(value, s0, target)
         losses.append(check_loss(loss, "value loss (eq. 6)", "in a value step"))

@@ -141,7 +141,8 @@ def evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 
     The value loss's target is the ucb of this case's rollout (same policy). In training,
     `iteration.policy_value_step` first takes the policy's Adam step on -(dJ - dP) and then fits V to the ucb of a
-    second rollout under the *updated* policy: compose evaluate's pieces the same way to reproduce it.
+    second rollout under the *updated* policy: compose evaluate's pieces the same way to reproduce it. (With
+    Config.value_target_tau < 1 that ucb's V(s_T) is V's slow copy V': the ucb of a case whose value is V'.)
     """
     check_case(case)
     policy, model, value = (net_params(case, net) for net in NETS)

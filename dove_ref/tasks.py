@@ -65,7 +65,17 @@ TASKS: dict[str, Task] = {
         info_keys=("x_velocity", "healthy"),
         goal=False,
     ),
-    "reacher_mujoco": Task(name="reacher_mujoco", env_id="Reacher-v5", config=Config(K=100, T=10), goal=False),
+    "reacher_mujoco": Task(
+        name="reacher_mujoco",
+        env_id="Reacher-v5",
+        # Ours. With the pendulum's squash penalty (0.01) and V's own targets, seeds 0 and 1 went to full torque
+        # within 50 episodes, worse than a random policy. With a penalty 100x larger, some runs still got there:
+        # in one (beta 1, seed 1, episode 41) the policy's median |pre-tanh output| grew from 0.08 to 3.7 within
+        # one episode's training as V and the policy chased each other (with V frozen, it stayed below 0.25).
+        # Value targets from a slow copy of V stop that (README, "Reacher-v5"; examples/probes.md, "Reacher-v5").
+        config=Config(K=100, T=10, squash_penalty=1.0, value_target_tau=0.01),
+        goal=False,
+    ),
     "hopper_mujoco": Task(name="hopper_mujoco", env_id="Hopper-v5", config=Config(K=100, T=15), goal=False),
     "half_cheetah_mujoco": Task(name="half_cheetah_mujoco", env_id="HalfCheetah-v5", config=Config(K=100, T=10),
                                 goal=False),

@@ -5,6 +5,10 @@
 with ucb (eq. 5) computed by a rollout under the *updated* policy and held fixed (no gradient flows
 into the target). Because the target is the UCB return, and not the mean, V is optimistic: it is
 biased towards the best particle and carries uncertainty beyond the horizon T (section 5.2).
+
+The targets' bootstrap V(s_T) may come from a slow copy V' of V instead (`polyak_average`,
+Config.value_target_tau; ours, not the paper's): fitted value iteration fits V to targets of the V
+before it, and V' holds them still while V moves.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from dove_ref.checks import as_f64, check_number, check_rows
-from dove_ref.mlp import Params, activation_names, forward, n_layers, param_backward
+from dove_ref.mlp import Params, activation_names, forward, n_layers, param_backward, trainable_keys
 
 
 def value_loss(value: Params, s0: np.ndarray, target: np.ndarray) -> tuple[float, Params]:
@@ -78,3 +82,14 @@ def value_loop_gain(v0: np.ndarray, v_T: np.ndarray, discount: float, beta: floa
     if not norm > 0.0:
         return float("nan")
     return discount * float(v0 @ (v_T.mean(axis=0) + beta * v_T.std(axis=0))) / norm
+
+
+def polyak_average(target: Params, value: Params, tau: float) -> Params:
+    """The slow copy V' <- (1 - tau) V' + tau V of the trainable weights, tau in (0, 1]; every other
+    entry (normalisers, activations) is V's. tau = 1 returns V itself. Config.value_target_tau."""
+    check_number(tau, "polyak_average tau", 0.0, 1.0, open_low=True)
+    if target.keys() != value.keys() or any(target[k].shape != value[k].shape for k in value):
+        raise ValueError("polyak_average: expected the slow copy to have V's keys and shapes")
+    if tau == 1.0:
+        return value
+    return {**value, **{k: (1.0 - tau) * target[k] + tau * value[k] for k in trainable_keys(value)}}
