@@ -70,9 +70,10 @@ TASKS: dict[str, Task] = {
         env_id="Reacher-v5",
         # Ours. With the pendulum's squash penalty (0.01) and V's own targets, seeds 0 and 1 went to full torque
         # within 50 episodes, worse than a random policy. With a penalty 100x larger, some runs still got there:
-        # in one (beta 1, seed 1, episode 41) the policy's median |pre-tanh output| grew from 0.08 to 3.7 within
+        # in one (beta 1, seed 1, episode 41) the policy's median |pre-tanh output| grew from 0.08 to 3.8 within
         # one episode's training as V and the policy chased each other (with V frozen, it stayed below 0.25).
-        # Value targets from a slow copy of V stop that (README, "Reacher-v5"; examples/probes.md, "Reacher-v5").
+        # With value targets from a slow copy of V as well, no seed of five went there, though seed 4's V ran
+        # away (README, "Reacher-v5"; examples/probes.md, "Reacher-v5").
         config=Config(K=100, T=10, squash_penalty=1.0, value_target_tau=0.01),
         goal=False,
     ),
