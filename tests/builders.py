@@ -1,5 +1,5 @@
-"""Random networks and hypothesis strategies shared by the gradient and rollout tests, the example
-scripts as importable modules, and a temporary `blocks.set_threads`.
+"""Random networks and hypothesis strategies shared by the gradient and rollout tests, a small agent
+ready to improve, the example scripts as importable modules, and a temporary `blocks.set_threads`.
 
 Every network gets random, non-trivial normalisers (in_mean, in_std, out_mean, out_std) and random
 biases, so that a forgotten normalisation or bias term in forward or backward changes the numbers.
@@ -14,10 +14,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 
+import gymnasium as gym
 import numpy as np
 from hypothesis import strategies as st
 
-from dove_ref import blocks
+from dove_ref import DOVE, Config, blocks
+from dove_ref.memory import initial_states
 from dove_ref.mlp import ACTIVATIONS, MLPCache, Params, init_mlp
 
 HIDDEN_ACTIVATIONS = sorted(ACTIVATIONS)
@@ -25,6 +27,11 @@ OUTPUT_ACTIVATIONS = ["identity", "tanh"]
 seeds = st.integers(0, 2**32 - 1)
 dims = st.integers(1, 4)
 hidden_sizes = st.lists(st.integers(1, 8), min_size=1, max_size=2).map(tuple)
+TINY_AGENT = Config(
+    K=2, N=25, B=3, M=3, T=3, batch_size=8, model_steps=5, model_batch_size=16,
+    model_hidden=(8, 8), policy_hidden=(8,), value_hidden=(8,),
+)
+"""A DOVE Config small enough for a test to train in a fraction of a second."""
 
 
 def random_mlp(
@@ -122,3 +129,12 @@ def elementwise_threads(n: int) -> Iterator[None]:
         yield
     finally:
         blocks.set_threads(previous)
+
+
+def ready_agent(cfg: Config = TINY_AGENT) -> tuple[DOVE, np.ndarray]:
+    """A DOVE agent on Pendulum-v1 after one episode and its model fit, and a batch s0 (8, 3) of initial states."""
+    env = gym.make("Pendulum-v1")
+    agent = DOVE(env.observation_space, env.action_space, cfg)
+    agent.collect(env)
+    agent.train_model()
+    return agent, initial_states(agent.memory, np.random.default_rng(0), 8, 1.0, agent.start_floor)

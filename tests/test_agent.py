@@ -18,11 +18,9 @@ from dove_ref.memory import initial_states
 from dove_ref.mlp import trainable_keys
 from dove_ref.rollout import ucb_returns
 from dove_ref.value import value_loss
+from tests.builders import TINY_AGENT as TINY
+from tests.builders import ready_agent
 
-TINY = Config(
-    K=2, N=25, B=3, M=3, T=3, batch_size=8, model_steps=5, model_batch_size=16,
-    model_hidden=(8, 8), policy_hidden=(8,), value_hidden=(8,),
-)
 HOPPER_OBS = spaces.Box(-np.inf, np.inf, (11,), np.float64)  # like MuJoCo Hopper: unbounded 11-d observations
 HOPPER_ACT = spaces.Box(-1.0, 1.0, (3,), np.float32)
 OFF_CENTRE_ACT = spaces.Box(np.array([0.0, 2.0]), np.array([1.0, 6.0]), dtype=np.float64)  # centre [0.5, 4]
@@ -324,19 +322,10 @@ def test_a_finite_but_runaway_objective_stops_the_run_naming_its_bound():
     assert agent.episode == 0
 
 
-def _ready_agent() -> tuple[DOVE, np.ndarray]:
-    env = pendulum()
-    agent = DOVE(env.observation_space, env.action_space, TINY)
-    agent.collect(env)
-    agent.train_model()
-    s0 = initial_states(agent.memory, np.random.default_rng(0), 8, 1.0, agent.start_floor)
-    return agent, s0
-
-
 def test_value_steps_repeat_the_value_step_against_targets_under_the_updated_value():
     """Config.value_steps = 3: the same policy step as with 1, then three value steps, each against the
     ucb recomputed under the V that the previous one left; the reported loss is the first step's."""
-    agent, s0 = _ready_agent()
+    agent, s0 = ready_agent()
     cfg = dataclasses.replace(agent.config, value_steps=3)
     args = (agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt, s0)
     (policy1, value1, _, value_opt1), stats1 = policy_value_step(*args, agent.config)
@@ -357,7 +346,7 @@ def test_value_steps_repeat_the_value_step_against_targets_under_the_updated_val
 
 def test_an_overflowing_ucb_stops_the_run_naming_the_policy_objective():
     """A value of scale 1e200: the particles' returns differ by ~1e198, their variance overflows to inf."""
-    agent, s0 = _ready_agent()
+    agent, s0 = ready_agent()
     value = {**agent.value, "out_std": np.array([1e200])}
     with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError, match=r"^policy objective"):
         policy_value_step(agent.policy, value, agent.model, agent.policy_opt, agent.value_opt, s0, agent.config)
@@ -366,7 +355,7 @@ def test_an_overflowing_ucb_stops_the_run_naming_the_policy_objective():
 def test_an_overflowing_value_fit_stops_the_run_naming_the_value_loss():
     """V = 1e200 + O(1) everywhere: eta_i = ... + gamma^T 1e200 is finite with an O(1) spread, so J is finite,
     but (V(s0) - ucb)^2 ~ ((1 - gamma^T) 1e200)^2 overflows."""
-    agent, s0 = _ready_agent()
+    agent, s0 = ready_agent()
     value = {**agent.value, "out_mean": np.array([1e200])}
     with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError, match=r"^value loss \(eq. 6\)"):
         policy_value_step(agent.policy, value, agent.model, agent.policy_opt, agent.value_opt, s0, agent.config)

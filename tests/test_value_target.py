@@ -8,30 +8,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dove_ref import DOVE, Config
+from dove_ref import Config
 from dove_ref.adam import adam_step
 from dove_ref.checkpoint import agent_state, restore_agent
 from dove_ref.iteration import policy_value_step
-from dove_ref.memory import initial_states
 from dove_ref.mlp import trainable_keys
 from dove_ref.rollout import ucb_returns
 from dove_ref.value import polyak_average, value_loss
-from tests.builders import random_mlp
-
-TINY = Config(K=2, N=25, B=3, M=3, T=3, batch_size=8, model_steps=5, model_batch_size=16,
-              model_hidden=(8, 8), policy_hidden=(8,), value_hidden=(8,))
-
-
-def _ready_agent(cfg: Config = TINY) -> tuple[DOVE, np.ndarray, gym.Env]:
-    env = gym.make("Pendulum-v1")
-    agent = DOVE(env.observation_space, env.action_space, cfg)
-    agent.collect(env)
-    agent.train_model()
-    return agent, initial_states(agent.memory, np.random.default_rng(0), 8, 1.0, agent.start_floor), env
+from tests.builders import TINY_AGENT, random_mlp, ready_agent, seeds
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), width=st.integers(1, 6), tau=st.floats(1e-3, 0.999))
+@given(seed=seeds, width=st.integers(1, 6), tau=st.floats(1e-3, 0.999))
 def test_polyak_average_moves_each_weight_tau_of_the_way_and_keeps_vs_other_entries(seed, width, tau):
     rng = np.random.default_rng(seed)
     value = random_mlp(rng, (3, width, 1), "tanh")
@@ -64,7 +52,7 @@ def test_polyak_average_refuses_a_copy_of_another_network():
 def test_the_value_step_fits_v_to_targets_whose_bootstrap_is_the_slow_copy():
     """The policy step does not see V' (same policy, J and sigma); the value step descends on the ucb of
     the updated policy with V'(s_T) in place of V(s_T); V' = V gives the step without it, bit for bit."""
-    agent, s0, _ = _ready_agent()
+    agent, s0 = ready_agent()
     cfg = agent.config
     args = (agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt, s0, cfg)
     (policy, value, _, _), stats = policy_value_step(*args)
@@ -84,13 +72,13 @@ def test_the_value_step_fits_v_to_targets_whose_bootstrap_is_the_slow_copy():
 def test_the_agent_keeps_no_slow_copy_at_tau_one_and_moves_it_after_each_iteration_below():
     """With B = 1 the iteration's targets are the same for every tau (V' starts as V, rescaled with it),
     so V ends the same, and V' = (1 - tau) R + tau V with one R, V's weights after the rescale."""
-    cfg = dataclasses.replace(TINY, B=1)
-    plain, _, _ = _ready_agent(cfg)
+    cfg = dataclasses.replace(TINY_AGENT, B=1)
+    plain, _ = ready_agent(cfg)
     plain.improve()
     assert plain.value_target is None
     starts = {}
     for tau in (0.25, 0.5):
-        agent, _, _ = _ready_agent(dataclasses.replace(cfg, value_target_tau=tau))
+        agent, _ = ready_agent(dataclasses.replace(cfg, value_target_tau=tau))
         agent.improve()
         slow = agent.value_target
         assert slow.keys() == agent.value.keys()
@@ -104,8 +92,8 @@ def test_the_agent_keeps_no_slow_copy_at_tau_one_and_moves_it_after_each_iterati
 
 
 def test_a_restored_agent_with_a_slow_copy_goes_on_bit_for_bit():
-    cfg = dataclasses.replace(TINY, value_target_tau=0.25)
-    agent, _, env = _ready_agent(cfg)
+    agent, _ = ready_agent(dataclasses.replace(TINY_AGENT, value_target_tau=0.25))
+    env = gym.make("Pendulum-v1")
     agent.improve()
     state = agent_state(agent)
     assert any(k.startswith("value_target/") for k in state)
@@ -114,5 +102,5 @@ def test_a_restored_agent_with_a_slow_copy_goes_on_bit_for_bit():
     assert {k: v for k, v in a.items() if k != "seconds"} == {k: v for k, v in b.items() if k != "seconds"}
     for key in agent.value_target:
         np.testing.assert_array_equal(agent.value_target[key], twin.value_target[key])
-    plain, _, _ = _ready_agent()
+    plain, _ = ready_agent()
     assert not any(k.startswith("value_target/") for k in agent_state(plain))
