@@ -4,13 +4,14 @@ public: every value here is ours, and was picked on the task named).
     sparse_pendulum      dove_envs/SparsePendulum-v0      section 7.1, Figure 1
     sparse_mountain_car  dove_envs/SparseMountainCar-v0   Appendix B
     hopper               dove_envs/Hopper-v0              section 7.2 (pymunk stand-in for MuJoCo's Hopper)
+    hopper_mbbl          dove_envs/Hopper-v0              the same with MBBL's Hopper reward, the paper's benchmark
     reacher_mujoco, hopper_mujoco, half_cheetah_mujoco    MuJoCo's v5 envs (the `mujoco` extra)
 """
 
 from __future__ import annotations
 
 import numpy as np
-from dove_envs import sparse_mountain_car, sparse_pendulum
+from dove_envs import hopper, sparse_mountain_car, sparse_pendulum
 
 from dove_ref.config import Config
 from dove_ref.maps import Plane
@@ -26,6 +27,12 @@ def mountain_car_obs(x: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(position, velocity) -> the mountain car's observation [x, v]."""
     return np.stack([x, v], axis=-1)
 
+
+# Ours. beta 1, not the default 2: at beta 2 V's targets feed on V's own spread over the particles
+# (value.value_loop_gain near 1) and two of five seeds stop on the divergence bound before episode 30; at
+# beta 1 none does (README, "Pymunk hopper").
+HOPPER_CONFIG = Config(K=30, T=15, B=100, batch_size=256, beta=1.0, model_hidden=(200, 200),
+                       policy_hidden=(200, 200), value_hidden=(200, 200), model_steps=500)
 
 TASKS: dict[str, Task] = {
     "sparse_pendulum": Task(
@@ -54,17 +61,13 @@ TASKS: dict[str, Task] = {
         plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
         project_states=sparse_mountain_car.project_observation,  # into the Box, never moving left at the left wall
     ),
-    "hopper": Task(
-        name="hopper",
-        env_id="dove_envs/Hopper-v0",
-        # Ours. beta 1, not the default 2: at beta 2 V's targets feed on V's own spread over the particles
-        # (value.value_loop_gain near 1) and two of five seeds stop on the divergence bound before episode
-        # 30; at beta 1 none does (README, "Pymunk hopper").
-        config=Config(K=30, T=15, B=100, batch_size=256, beta=1.0, model_hidden=(200, 200),
-                      policy_hidden=(200, 200), value_hidden=(200, 200), model_steps=500),
-        info_keys=("x_velocity", "healthy"),
-        goal=False,
-    ),
+    "hopper": Task(name="hopper", env_id="dove_envs/Hopper-v0", config=HOPPER_CONFIG,
+                   info_keys=("x_velocity", "healthy"), goal=False),
+    # The same hopper and Config with MBBL's reward (hopper.MBBL_REWARD), the benchmark of section 7.2: a
+    # height cost in place of Hopper-v5's bonus while healthy, which is flat once the hopper has fallen.
+    "hopper_mbbl": Task(name="hopper_mbbl", env_id="dove_envs/Hopper-v0", config=HOPPER_CONFIG,
+                        env_kwargs=tuple(hopper.MBBL_REWARD.items()), info_keys=("x_velocity", "healthy"),
+                        goal=False),
     "reacher_mujoco": Task(
         name="reacher_mujoco",
         env_id="Reacher-v5",

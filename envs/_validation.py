@@ -55,17 +55,23 @@ def check_bool(name: str, value: Any, env_name: str) -> bool:
     return bool(value)
 
 
-def check_nonnegative(name: str, value: Any, env_name: str) -> float:
-    """Return `value` as a float if it is a finite number >= 0, else raise ValueError."""
+def check_finite(name: str, value: Any, env_name: str, nonnegative: bool = False) -> float:
+    """Return `value` as a float if it is a finite number (>= 0 if `nonnegative`), else raise ValueError."""
+    expected = "a finite number >= 0" if nonnegative else "a finite number"
     try:
         if isinstance(value, (bool, np.bool_)):
-            raise TypeError("a bool is not a weight")
+            raise TypeError("a bool is not a number here")
         v = float(value)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{env_name}: {name} must be a finite number >= 0, got {value!r}") from err
-    if not (math.isfinite(v) and v >= 0.0):
-        raise ValueError(f"{env_name}: {name} must be a finite number >= 0, got {value!r}")
+        raise ValueError(f"{env_name}: {name} must be {expected}, got {value!r}") from err
+    if not (math.isfinite(v) and (v >= 0.0 or not nonnegative)):
+        raise ValueError(f"{env_name}: {name} must be {expected}, got {value!r}")
     return v
+
+
+def check_nonnegative(name: str, value: Any, env_name: str) -> float:
+    """Return `value` as a float if it is a finite number >= 0, else raise ValueError."""
+    return check_finite(name, value, env_name, nonnegative=True)
 
 
 def check_range(name: str, value: Any, env_name: str) -> tuple[float, float]:

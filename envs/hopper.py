@@ -11,7 +11,7 @@ import pymunk
 from gymnasium import spaces
 
 from . import render
-from ._validation import check_action, check_bool, check_nonnegative, check_options, check_range
+from ._validation import check_action, check_bool, check_finite, check_nonnegative, check_options, check_range
 
 # Physics (SI units; pymunk's x is MuJoCo's x, pymunk's y is MuJoCo's z).
 GRAVITY = 9.81
@@ -28,6 +28,9 @@ GROUND_FRICTION = 1.0
 DENSITY = 1000.0
 VELOCITY_CLIP = 10.0
 EPISODE_STEPS = 1000
+MBBL_REWARD: dict[str, float] = {"healthy_reward": 0.0, "alive_bonus": 1.0, "height_cost_weight": 3.0,
+                                 "ctrl_cost_weight": 0.1}
+"""Constructor arguments that give MBBL's Hopper reward (Wang et al. 2019), the paper's benchmark."""
 
 
 def capsule_mass_inertia(half_length: float, radius: float, density: float = DENSITY) -> tuple[float, float]:
@@ -97,10 +100,13 @@ class HopperEnv(gym.Env):
     | 8-10| joint angular velocities       | -10  | 10  |
 
     ## Rewards
-    r = forward_reward_weight * (x_{t+1} - x_t) / 0.008 + healthy_reward * healthy_{t+1}
-    - ctrl_cost_weight * |clip(a)|^2, as Hopper-v5 (the bonus only while healthy). `info` has
-    `x_position`, `x_velocity`, `healthy`, the three reward terms and `max_penetration`, the deepest
-    any shape reached into the ground during the step (m).
+    r = forward_reward_weight * (x_{t+1} - x_t) / 0.008 + healthy_reward * healthy_{t+1} + alive_bonus
+    - height_cost_weight * (z_{t+1} - target_height)^2 - ctrl_cost_weight * |clip(a)|^2. The defaults
+    are Hopper-v5's (the bonus only while healthy, no height cost). MBBL's Hopper, the benchmark of the
+    paper's section 7.2 (Wang et al. 2019, `gym_hopper`: v_x - 3 (z - 1.3)^2 - 0.1 |a|^2 + 1, no
+    termination), is `healthy_reward=0, alive_bonus=1, height_cost_weight=3, ctrl_cost_weight=0.1`
+    (`MBBL_REWARD`). `info` has `x_position`, `x_velocity`, `healthy`, the reward terms and
+    `max_penetration`, the deepest any shape reached into the ground during the step (m).
 
     ## Starting State
     Hopper-v5's: [x, z, angle, thigh, leg, foot] = [0, 1.25, 0, 0, 0, 0] and zero velocities, each plus
@@ -119,6 +125,9 @@ class HopperEnv(gym.Env):
     | `forward_reward_weight`    | 1.0         | weight of the forward velocity, >= 0         |
     | `ctrl_cost_weight`         | 1e-3        | weight of the control cost, >= 0             |
     | `healthy_reward`           | 1.0         | bonus per healthy step, >= 0                 |
+    | `alive_bonus`              | 0.0         | bonus per step, healthy or not, >= 0         |
+    | `height_cost_weight`       | 0.0         | weight of (z - target_height)^2, >= 0        |
+    | `target_height`            | 1.3         | torso height of no height cost (m), finite   |
     | `terminate_when_unhealthy` | False       | terminate on the first unhealthy state       |
     | `healthy_z_range`          | (0.7, inf)  | healthy torso heights (open interval)        |
     | `healthy_angle_range`      | (-0.2, 0.2) | healthy torso angles (open interval)         |
@@ -135,6 +144,9 @@ class HopperEnv(gym.Env):
         forward_reward_weight: float = 1.0,
         ctrl_cost_weight: float = 1e-3,
         healthy_reward: float = 1.0,
+        alive_bonus: float = 0.0,
+        height_cost_weight: float = 0.0,
+        target_height: float = 1.3,
         terminate_when_unhealthy: bool = False,
         healthy_z_range: tuple[float, float] = (0.7, float("inf")),
         healthy_angle_range: tuple[float, float] = (-0.2, 0.2),
@@ -148,6 +160,9 @@ class HopperEnv(gym.Env):
         self.forward_reward_weight = check_nonnegative("forward_reward_weight", forward_reward_weight, "Hopper")
         self.ctrl_cost_weight = check_nonnegative("ctrl_cost_weight", ctrl_cost_weight, "Hopper")
         self.healthy_reward = check_nonnegative("healthy_reward", healthy_reward, "Hopper")
+        self.alive_bonus = check_nonnegative("alive_bonus", alive_bonus, "Hopper")
+        self.height_cost_weight = check_nonnegative("height_cost_weight", height_cost_weight, "Hopper")
+        self.target_height = check_finite("target_height", target_height, "Hopper")
         self.terminate_when_unhealthy = check_bool("terminate_when_unhealthy", terminate_when_unhealthy, "Hopper")
         self.healthy_z_range = check_range("healthy_z_range", healthy_z_range, "Hopper")
         self.healthy_angle_range = check_range("healthy_angle_range", healthy_angle_range, "Hopper")
@@ -265,7 +280,8 @@ class HopperEnv(gym.Env):
         healthy = self._healthy(qpos, qvel)
         x_velocity = (qpos[0] - x_before) / DT
         reward_forward = self.forward_reward_weight * x_velocity
-        reward_survive = self.healthy_reward * healthy
+        reward_survive = self.healthy_reward * healthy + self.alive_bonus
+        height_cost = self.height_cost_weight * (qpos[1] - self.target_height) ** 2
         ctrl_cost = self.ctrl_cost_weight * float(np.sum(np.square(a)))
         info = {
             "x_position": float(qpos[0]),
@@ -274,10 +290,11 @@ class HopperEnv(gym.Env):
             "reward_forward": float(reward_forward),
             "reward_ctrl": -ctrl_cost,
             "reward_survive": float(reward_survive),
+            "reward_height": -float(height_cost),
             "max_penetration": max(0.0, -lowest),
         }
         terminated = self.terminate_when_unhealthy and not healthy
-        reward = float(reward_forward + reward_survive - ctrl_cost)
+        reward = float(reward_forward + reward_survive - height_cost - ctrl_cost)
         return self._obs(qpos, qvel), reward, terminated, False, info
 
     def render(self) -> np.ndarray | None:

@@ -146,6 +146,26 @@ def test_reward_terms_and_info():
     assert reward2 == pytest.approx(2.0 * info["x_velocity"] + 0.5)
 
 
+def test_mbbl_reward_is_velocity_minus_height_and_control_costs_plus_one():
+    # MBBL's gym_hopper: r = v_x - 3 (z - 1.3)^2 - 0.1 |a|^2 + 1, healthy or not (Wang et al. 2019).
+    env = gym.make(ID, **hopper.MBBL_REWARD)
+    env.reset(seed=0)
+    a = np.array([2.0, -0.5, 0.25])  # a[0] clipped to 1
+    for step in range(300):  # the still hopper falls: the height cost grows, the bonus stays
+        obs, reward, terminated, _, info = env.step(a if step == 0 else np.zeros(3))
+        z = float(env.unwrapped._qpos_qvel()[0][1])
+        ctrl = 0.1 * (1.0 + 0.25 + 0.0625) if step == 0 else 0.0
+        assert info["reward_height"] == pytest.approx(-3.0 * (z - 1.3) ** 2, rel=1e-12, abs=1e-15)
+        assert info["reward_survive"] == 1.0 and info["reward_ctrl"] == pytest.approx(-ctrl)
+        assert reward == pytest.approx(info["x_velocity"] + 1.0 - 3.0 * (z - 1.3) ** 2 - ctrl, rel=1e-12)
+        assert obs[0] == np.float32(z) and not terminated
+    assert not info["healthy"] and reward < -1.0  # fallen: no bonus to lose, but a height cost
+    # The defaults are Hopper-v5's: no height cost, no bonus when unhealthy.
+    default = hopper.HopperEnv(target_height=0.0)
+    default.reset(seed=0)
+    assert default.step(np.zeros(3))[4]["reward_height"] == 0.0
+
+
 def test_termination_is_optional_and_follows_the_healthy_rule():
     for terminate in (False, True):
         env = hopper.HopperEnv(terminate_when_unhealthy=terminate)

@@ -323,3 +323,23 @@ def test_random_baseline_refuses_zero_episodes(capsys):
     with pytest.raises(SystemExit):
         load_example("random_baseline").main(["sparse_pendulum", "--episodes", "0"])
     assert "argument --episodes: expected an integer >= 1, got '0'" in capsys.readouterr().err
+
+
+def test_hopper_example_picks_the_reward_by_flag(tmp_path):
+    # --reward mbbl runs the task hopper_mbbl (MBBL's reward), the default the task hopper; the rest of the
+    # command line is the run scripts'. The same seed and flags, so only the reward differs.
+    flags = ["--episodes", "1", "--N", "20", "--quiet", "--B", "1", "--model_steps", "2", "--batch_size", "8",
+             "--model_hidden", "8", "--policy_hidden", "8", "--value_hidden", "8"]
+    summaries = {}
+    for reward, task in (([], "hopper"), (["--reward", "mbbl"], "hopper_mbbl")):
+        out = tmp_path / task
+        subprocess.run([sys.executable, str(ROOT / "examples" / "hopper.py"), *reward, *flags, "--out", str(out)],
+                       check=True, capture_output=True, text=True, timeout=120)
+        summaries[task] = json.loads((out / "summary.json").read_text())
+        assert summaries[task]["task"] == task
+    # 20 healthy steps: v5 gives 1 per step, MBBL 1 - 3 (z - 1.3)^2 with z near 1.25 (both plus v_x and costs)
+    assert summaries["hopper"]["returns"][0] != summaries["hopper_mbbl"]["returns"][0]
+    assert 15.0 < summaries["hopper_mbbl"]["returns"][0] < summaries["hopper"]["returns"][0] < 25.0
+    bad = subprocess.run([sys.executable, str(ROOT / "examples" / "hopper.py"), "--reward", "mujoco"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "invalid choice: 'mujoco'" in bad.stderr
