@@ -80,7 +80,10 @@ TASKS: dict[str, Task] = {
         config=Config(K=100, T=10, squash_penalty=1.0, value_target_tau=0.01),
         goal=False,
     ),
-    "hopper_mujoco": Task(name="hopper_mujoco", env_id="Hopper-v5", config=Config(K=100, T=15), goal=False),
+    # Without early termination, as the pymunk hopper and MBBL's: DOVE's model rollouts do not model it, and
+    # Algorithm 1's episodes are N steps long (Hopper-v5's default ends an episode on the first fall).
+    "hopper_mujoco": Task(name="hopper_mujoco", env_id="Hopper-v5", config=Config(K=100, T=15),
+                          env_kwargs=(("terminate_when_unhealthy", False),), goal=False),
     "half_cheetah_mujoco": Task(name="half_cheetah_mujoco", env_id="HalfCheetah-v5", config=Config(K=100, T=10),
                                 goal=False),
 }

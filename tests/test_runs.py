@@ -98,6 +98,21 @@ def test_the_mujoco_example_runs_reacher_v5(tmp_path):
     assert summary["episodes"] == 1 and summary["env_id"] == "Reacher-v5"
 
 
+def test_mujoco_hopper_runs_every_step_of_its_episodes():
+    # Hopper-v5 ends an episode on the first fall by default; DOVE's rollouts do not model termination, so the
+    # task turns it off and a still hopper's episode lasts its 1000 steps.
+    pytest.importorskip("mujoco", reason="mujoco is not installed (pip install -e '.[mujoco]')")
+    env = TASKS["hopper_mujoco"].make_env()
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        _, _, terminated, truncated, _ = env.step(np.zeros(3, dtype=np.float32))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert steps == 1000 and truncated and not terminated
+
+
 def test_the_mujoco_example_prints_its_usage_without_mujoco():
     script = str(ROOT / "examples" / "mujoco_tasks.py")
     helped = subprocess.run([sys.executable, script, "--help"], capture_output=True, text=True)
