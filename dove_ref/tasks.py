@@ -10,6 +10,8 @@ public: every value here is ours, and was picked on the task named).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from dove_envs import hopper, sparse_mountain_car, sparse_pendulum
 
@@ -31,8 +33,10 @@ def mountain_car_obs(x: np.ndarray, v: np.ndarray) -> np.ndarray:
 # Ours. beta 1, not the default 2: at beta 2 V's targets feed on V's own spread over the particles
 # (value.value_loop_gain near 1) and two of five seeds stop on the divergence bound before episode 30; at
 # beta 1 none does (README, "Pymunk hopper").
-HOPPER_CONFIG = Config(K=30, T=15, B=100, batch_size=256, beta=1.0, model_hidden=(200, 200),
-                       policy_hidden=(200, 200), value_hidden=(200, 200), model_steps=500)
+HOPPER = Task(name="hopper", env_id="dove_envs/Hopper-v0",
+              config=Config(K=30, T=15, B=100, batch_size=256, beta=1.0, model_hidden=(200, 200),
+                            policy_hidden=(200, 200), value_hidden=(200, 200), model_steps=500),
+              info_keys=("x_velocity", "healthy"), goal=False)
 
 TASKS: dict[str, Task] = {
     "sparse_pendulum": Task(
@@ -61,13 +65,10 @@ TASKS: dict[str, Task] = {
         plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
         project_states=sparse_mountain_car.project_observation,  # into the Box, never moving left at the left wall
     ),
-    "hopper": Task(name="hopper", env_id="dove_envs/Hopper-v0", config=HOPPER_CONFIG,
-                   info_keys=("x_velocity", "healthy"), goal=False),
+    "hopper": HOPPER,
     # The same hopper and Config with MBBL's reward (hopper.MBBL_REWARD), the benchmark of section 7.2: a
     # height cost in place of Hopper-v5's bonus while healthy, which is flat once the hopper has fallen.
-    "hopper_mbbl": Task(name="hopper_mbbl", env_id="dove_envs/Hopper-v0", config=HOPPER_CONFIG,
-                        env_kwargs=tuple(hopper.MBBL_REWARD.items()), info_keys=("x_velocity", "healthy"),
-                        goal=False),
+    "hopper_mbbl": dataclasses.replace(HOPPER, name="hopper_mbbl", env_kwargs=tuple(hopper.MBBL_REWARD.items())),
     "reacher_mujoco": Task(
         name="reacher_mujoco",
         env_id="Reacher-v5",

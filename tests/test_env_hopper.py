@@ -160,7 +160,7 @@ def test_mbbl_reward_is_velocity_minus_height_and_control_costs_plus_one():
         assert reward == pytest.approx(info["x_velocity"] + 1.0 - 3.0 * (z - 1.3) ** 2 - ctrl, rel=1e-12)
         assert obs[0] == np.float32(z) and not terminated
     assert not info["healthy"] and reward < -1.0  # fallen: no bonus to lose, but a height cost
-    # The defaults are Hopper-v5's: no height cost, no bonus when unhealthy.
+    # By default there is no height cost (Hopper-v5's reward), wherever the target height is.
     default = hopper.HopperEnv(target_height=0.0)
     default.reset(seed=0)
     assert default.step(np.zeros(3))[4]["reward_height"] == 0.0
