@@ -2,10 +2,13 @@
 
     python examples/random_baseline.py reacher_mujoco --episodes 100 --seeds 0 1 2                  # random
     python examples/random_baseline.py reacher_mujoco --episodes 100 --seeds 0 1 2 --policy still   # no motion
+    python examples/random_baseline.py hopper --episodes 5 --seeds 0 1 --policy hold                 # stands
 
 `random` draws every action uniformly from the action space, seeded. `still` takes the centre of the
 action Box at every step: on Reacher, zero torque, what DOVE's initial policy does (it starts without
-visible motion), so a DOVE run that learns nothing scores about this. Prints one `key=value` line per
+visible motion), so a DOVE run that learns nothing scores about this. `hold`, on the hopper tasks only, is
+a controller, not learned: joint PD torques that hold the initial pose (`hold_pose`), which keep the hopper
+up for a whole episode (what standing is worth, beside a learned gait's return). Prints one `key=value` line per
 seed: the mean return over the episodes and over the last tenth of them, as the DOVE runs report theirs.
 """
 
@@ -18,23 +21,37 @@ import numpy as np
 from dove_ref.flags import positive_int
 from dove_ref.tasks import TASKS
 
-POLICIES = ("random", "still")
+POLICIES = ("random", "still", "hold")
+HOLD_TASKS = ("hopper", "hopper_mbbl", "hopper_mujoco")
+"""The tasks whose observation is Hopper-v5's: [z, torso angle, 3 joint angles, 6 velocities, 3 of them the joints']."""
+
+
+def hold_pose(obs: np.ndarray, kp: float = 8.0, kd: float = 0.2) -> np.ndarray:
+    """Hopper joint torques a = clip(-kp q - kd dq/dt, -1, 1) (3,), q the thigh, leg and foot angles obs[2:5]
+    and dq/dt their rates obs[8:11]: a PD hold of the initial pose (q = 0). Ours, from a coarse grid (kp 0.5-8, kd
+    0.05-1): with kp 8 every kd tried keeps the pymunk hopper healthy for 1000 steps, with kp 0.5 none does."""
+    return np.clip(-kp * obs[2:5] - kd * obs[8:11], -1.0, 1.0)
 
 
 def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "random") -> list[float]:
     """Returns of `episodes` episodes of the baseline `policy` (one of POLICIES) on the task's env."""
     if policy not in POLICIES:
         raise ValueError(f"policy: expected one of {POLICIES}, got {policy!r}")
+    if policy == "hold" and task_name not in HOLD_TASKS:
+        raise ValueError(f"policy hold: expected one of the hopper tasks {HOLD_TASKS}, got {task_name!r}")
     env = TASKS[task_name].make_env()
     env.action_space.seed(seed)
     centre = ((env.action_space.low + env.action_space.high) / 2).astype(env.action_space.dtype)
     returns = []
     for episode in range(episodes):
-        env.reset(seed=seed * 100_003 + episode)
+        obs, _ = env.reset(seed=seed * 100_003 + episode)
         total, done = 0.0, False
         while not done:
-            action = env.action_space.sample() if policy == "random" else centre
-            _, r, terminated, truncated, _ = env.step(action)
+            if policy == "hold":
+                action = hold_pose(obs).astype(env.action_space.dtype)
+            else:
+                action = env.action_space.sample() if policy == "random" else centre
+            obs, r, terminated, truncated, _ = env.step(action)
             total += float(r)
             done = terminated or truncated
         returns.append(total)
@@ -48,8 +65,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=positive_int, default=100, help="episodes per seed, >= 1 (default 100)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds (default 0)")
     parser.add_argument("--policy", choices=POLICIES, default="random",
-                        help="random: uniform actions (default); still: the action Box's centre at every step")
+                        help="random: uniform actions (default); still: the action Box's centre at every step; "
+                             "hold (hopper tasks): joint PD torques that hold the initial pose")
     args = parser.parse_args(argv)
+    if args.policy == "hold" and args.task not in HOLD_TASKS:
+        parser.error(f"--policy hold: expected one of the hopper tasks {', '.join(HOLD_TASKS)}, got {args.task}")
     for seed in args.seeds:
         returns = np.array(baseline_returns(args.task, args.episodes, seed, args.policy))
         tail = returns[-max(1, len(returns) // 10):]

@@ -142,6 +142,30 @@ def test_still_baseline_takes_the_action_box_centre(capsys):
         baseline.baseline_returns("sparse_pendulum", 1, 0, "zero")
 
 
+def test_hold_baseline_keeps_the_hopper_up_where_still_falls(capsys):
+    """--policy hold: the joint PD torques keep the pymunk hopper healthy at every one of 1000 steps, in three
+    resets; zero torque falls within them. So the hopper can stand, and a standing hopper's return is ~1000."""
+    from tests.builders import load_example
+
+    baseline = load_example("random_baseline")
+    env = TASKS["hopper"].make_env()
+    for policy in ("hold", "still"):
+        for seed in (0, 1, 2):
+            obs, _ = env.reset(seed=seed)
+            healthy = []
+            for _ in range(1000):
+                action = baseline.hold_pose(obs) if policy == "hold" else np.zeros(3)
+                obs, _, _, _, info = env.step(action.astype(np.float32))
+                healthy.append(info["healthy"])
+            assert all(healthy) if policy == "hold" else not healthy[-1]
+    assert baseline.baseline_returns("hopper", 1, 0, "hold")[0] > 990.0  # 1 a healthy step, no forward motion
+    with pytest.raises(ValueError, match="policy hold: expected one of the hopper tasks"):
+        baseline.baseline_returns("sparse_pendulum", 1, 0, "hold")
+    with pytest.raises(SystemExit):
+        baseline.main(["sparse_mountain_car", "--policy", "hold"])
+    assert "--policy hold: expected one of the hopper tasks" in capsys.readouterr().err
+
+
 def test_keep_freed_memory_takes_effect_under_glibc():
     """The examples' mallopt call (runs.keep_freed_memory) works where glibc is the C library."""
     assert keep_freed_memory() is (platform.libc_ver()[0] == "glibc")
