@@ -33,12 +33,17 @@ def hold_pose(obs: np.ndarray, kp: float = 8.0, kd: float = 0.2) -> np.ndarray:
     return np.clip(-kp * obs[2:5] - kd * obs[8:11], -1.0, 1.0)
 
 
-def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "random") -> list[float]:
-    """Returns of `episodes` episodes of the baseline `policy` (one of POLICIES) on the task's env."""
+def check_policy(task_name: str, policy: str) -> None:
+    """ValueError unless `policy` is one of POLICIES and, if it is hold, the task is one of HOLD_TASKS."""
     if policy not in POLICIES:
         raise ValueError(f"policy: expected one of {POLICIES}, got {policy!r}")
     if policy == "hold" and task_name not in HOLD_TASKS:
         raise ValueError(f"policy hold: expected one of the hopper tasks {HOLD_TASKS}, got {task_name!r}")
+
+
+def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "random") -> list[float]:
+    """Returns of `episodes` episodes of the baseline `policy` (one of POLICIES) on the task's env."""
+    check_policy(task_name, policy)
     env = TASKS[task_name].make_env()
     env.action_space.seed(seed)
     centre = ((env.action_space.low + env.action_space.high) / 2).astype(env.action_space.dtype)
@@ -68,8 +73,10 @@ def main(argv: list[str] | None = None) -> None:
                         help="random: uniform actions (default); still: the action Box's centre at every step; "
                              "hold (hopper tasks): joint PD torques that hold the initial pose")
     args = parser.parse_args(argv)
-    if args.policy == "hold" and args.task not in HOLD_TASKS:
-        parser.error(f"--policy hold: expected one of the hopper tasks {', '.join(HOLD_TASKS)}, got {args.task}")
+    try:
+        check_policy(args.task, args.policy)
+    except ValueError as error:
+        parser.error(str(error))
     for seed in args.seeds:
         returns = np.array(baseline_returns(args.task, args.episodes, seed, args.policy))
         tail = returns[-max(1, len(returns) // 10):]

@@ -163,7 +163,7 @@ def test_hold_baseline_keeps_the_hopper_up_where_still_falls(capsys):
         baseline.baseline_returns("sparse_pendulum", 1, 0, "hold")
     with pytest.raises(SystemExit):
         baseline.main(["sparse_mountain_car", "--policy", "hold"])
-    assert "--policy hold: expected one of the hopper tasks" in capsys.readouterr().err
+    assert "policy hold: expected one of the hopper tasks" in capsys.readouterr().err
 
 
 def test_keep_freed_memory_takes_effect_under_glibc():
