@@ -198,7 +198,7 @@ class DOVE:
         return {**self.config.rollout_kwargs, "state_box": self.state_box}
 
     def improve(self, on_progress: Progress | None = None) -> dict[str, float]:
-        """B iterations of one policy step and one value step, eq. (6)."""
+        """B iterations of one policy step and Config.value_steps value steps, eq. (6)."""
         cfg = self.config
         if len(self.memory) == 0:
             raise ValueError("improve: memory is empty; collect an episode first")
@@ -223,7 +223,7 @@ class DOVE:
             )
             if slow is not None:
                 slow = polyak_average(slow, self.value, cfg.value_target_tau)
-            check_bounded(stats[b, 0], bound, "policy objective J (eq. 5)",
+            check_bounded(stats[b, 0], bound, "policy objective J (eq. 6)",
                           f"in policy step {b + 1} of episode {self.episode + 1}",
                           f"divergence_factor {cfg.divergence_factor:g} x max(|r| in memory, reward_std_floor) "
                           f"{reward_scale:.4g} / (1 - gamma) (a smaller value_lr or beta may keep J bounded)")

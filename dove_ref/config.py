@@ -30,14 +30,16 @@ class Config:
     ended at 0 of 200 goal steps on one of them, and at K = 20 at 42 on the other. On its AMD-Zen5, with
     that machine's own BLAS kernels, seed 0 first holds in episode 27 ("On another machine")."""
     N: int | None = None
-    """Environment steps per episode (Algorithm 1); None runs until the env ends the episode."""
+    """Environment steps per episode (Algorithm 1) at most, as the env may end one earlier. None: the env's
+    time limit (`spec.max_episode_steps`); an env without one needs N."""
     B: int = 100
     """Policy/value iterations per episode (Algorithm 1, 'for b <- 1 to B'). Ours (prototype: 50 was worse)."""
     # --- Ensemble rollouts and the UCB objective, eqs. (2)-(5) ----------------------------------------
     M: int = 5
     """Ensemble size: particles {f_i, r_i}, eq. (3). The paper uses M = 5 (section 7)."""
     T: int = 10
-    """Rollout horizon of eqs. (2)-(3). Ours: 10 pendulum steps = 0.5 s (the paper: T < 0.5 s)."""
+    """Rollout horizon of eqs. (2)-(3). Ours: 10 pendulum steps = 0.5 s, the bound of the paper's horizons
+    (section 7.2: T < 0.5 s), not below it."""
     gamma: float = 0.99
     """Discount factor of eqs. (2)-(3), in [0, 1)."""
     beta: float = 2.0
@@ -108,7 +110,8 @@ class Config:
     """Adam learning rate for min_nu (eta_UCB - V_nu(s0))^2, eq. (6); at 1e-3 V lagged its targets."""
     value_steps: int = 1
     """Ours, not the paper's: value steps (eq. 6) per policy step, each against the UCB targets recomputed
-    under the V that the previous one left; 1 (default): one, as Algorithm 1. On the car, with 5, V's
+    under the V that the previous one left (with value_target_tau < 1, under the slow copy V', the same in
+    every step); 1 (default): one, as Algorithm 1. On the car, with 5, V's
     explained variance had medians of 0.67-0.75 per seed (with 1: -0.26 to 0.34) and every seed found
     the goal (examples/probes.md, "More value steps")."""
     value_target_tau: float = 1.0
@@ -123,7 +126,7 @@ class Config:
     """V's output scaling is refitted every episode to the mean and std of the UCB targets (eq. 6), with
     std >= value_std_floor, preserving V (value.rescale_value_output): values of any size learn alike."""
     divergence_factor: float = 1000.0
-    """Ours: a policy step whose J (eq. 5) exceeds divergence_factor * R / (1 - gamma) in absolute value,
+    """Ours: a policy step whose J (eq. 6) exceeds divergence_factor * R / (1 - gamma) in absolute value,
     R = max(largest absolute reward in memory, reward_std_floor), stops the run (DivergenceError): R / (1 -
     gamma) bounds the discounted return that the data and the reward prior allow, and the factor leaves
     room for the optimism. The task Configs' runs of K episodes in the README stay below 4e4 (below 1/10
@@ -144,6 +147,9 @@ class Config:
             value = getattr(self, field.name)
             if field.type == "float" and not is_real(value):
                 raise ValueError(f"Config.{field.name}: expected a number, got {value!r}")
+            if field.type == "float" and is_int(value) and abs(value) > float(np.finfo(np.float64).max):
+                raise ValueError(f"Config.{field.name}: expected a number within float64's range, "
+                                 f"got an integer of {abs(value).bit_length()} bits")
             if isinstance(value, (np.integer, np.floating)):  # NumPy scalars as Python numbers, for JSON
                 object.__setattr__(self, field.name, value.item())
         positive_ints = ["K", "B", "M", "T", "batch_size", "model_steps", "model_batch_size", "value_steps"]

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_step
-from dove_ref.checks import check_int, check_loss, check_rng
+from dove_ref.checks import as_f64, check_int, check_loss, check_rng
 from dove_ref.memory import Memory
 from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, param_backward, predict
 from dove_ref.normalizer import fit_normalizer
@@ -66,6 +66,10 @@ def model_loss(
     model: Params, s: np.ndarray, a: np.ndarray, s_next: np.ndarray, r: np.ndarray
 ) -> tuple[float, Params]:
     """Eq. (1) and its gradient. Per-particle batches: s (M, b, n), a (M, b, m), s_next (M, b, n), r (M, b)."""
+    s = as_f64(s, "model_loss s", (None, None, None))
+    M, b, n = s.shape
+    s_next = as_f64(s_next, "model_loss s_next", (M, b, n))
+    a, r = as_f64(a, "model_loss a", (M, b, None)), as_f64(r, "model_loss r", (M, b))
     x = np.concatenate([s, a], axis=-1)
     target = np.concatenate([s_next - s, r[..., None]], axis=-1)
     y, cache = forward(model, x)

@@ -3,7 +3,7 @@ scripts' `--FIELD VALUE` and a sweep's `--set FIELD=VALUE`.
 
     widths       comma-separated integers, 128,128; an empty value ('') for no hidden layers
     booleans     true or false (any case)
-    N            an integer, or none (run until the env ends the episode)
+    N            an integer, or none (the env's time limit)
     activations  one of mlp.ACTIVATIONS
     numbers      by the field's type (int or float; inf where the field allows it)
 
@@ -51,7 +51,7 @@ def parse_int(text: str) -> int:
 
 
 def parse_optional_int(text: str) -> int | None:
-    """An integer, or none (Config.N: until the env ends the episode)."""
+    """An integer, or none (Config.N: the env's time limit)."""
     if text.lower() == "none":
         return None
     try:

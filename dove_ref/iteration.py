@@ -33,14 +33,14 @@ def policy_value_step(
     Value steps (Config.value_steps of them): roll out again under the updated policy and descend
     mean((V(s0) - ucb)^2), ucb fixed within a step and recomputed under the updated V for the next.
     The value targets' V(s_T) is `value_target` if given (the slow copy of Config.value_target_tau; the
-    caller moves it), else V. All rollouts clip their predicted states to `state_box` if given
-    (Config.clip_rollout_states).
+    caller moves it), else V; a slow copy does not move between the steps, so its targets are computed
+    once. All rollouts clip their predicted states to `state_box` if given (Config.clip_rollout_states).
     Returns the new (policy, value, policy_opt, value_opt) and (J, mean sigma, the first value step's loss).
     """
     kw = {**cfg.rollout_kwargs, "state_box": state_box}
     adam = cfg.adam_kwargs
     out, cache = ucb_rollout(policy, model, value, s0, **kw)
-    J = check_loss(out.J, "policy objective J (eq. 5)", "in a policy step")
+    J = check_loss(out.J, "policy objective J (eq. 6)", "in a policy step")
     grads, _ = ucb_rollout_backward(policy, model, value, out, cache)
     del cache  # T steps of activations, no longer needed
     if cfg.squash_penalty > 0:
@@ -48,10 +48,11 @@ def policy_value_step(
         grads = {k: g - penalty_grads[k] for k, g in grads.items()}
     ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J (- the squash penalty)
     policy, policy_opt = adam_step(policy, ascent, policy_opt, lr=cfg.policy_lr, **adam)
-    losses = []
+    losses, target = [], None
     for _ in range(cfg.value_steps):
-        target = ucb_returns(policy, model, value if value_target is None else value_target, s0, **kw).ucb
-        check_loss(float(target.sum()), "UCB value target (eq. 5)", "in a value step")
+        if target is None or value_target is None:
+            target = ucb_returns(policy, model, value if value_target is None else value_target, s0, **kw).ucb
+            check_loss(float(target.sum()), "UCB value target (eq. 5)", "in a value step")
         loss, v_grads = value_loss(value, s0, target)
         losses.append(check_loss(loss, "value loss (eq. 6)", "in a value step"))
         value, value_opt = adam_step(value, v_grads, value_opt, lr=cfg.value_lr, **adam)

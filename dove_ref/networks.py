@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dove_ref.checks import check_rows
+from dove_ref.checks import as_f64, check_rows
 from dove_ref.config import Config
 from dove_ref.mlp import Params, forward, init_mlp, param_backward
 
@@ -58,6 +58,7 @@ def squash_penalty(policy: Params, s0: np.ndarray, weight: float) -> tuple[float
     Ours, not the paper's (Config.squash_penalty): the policy step ascends J - P, which keeps z where
     tanh still has a gradient.
     """
+    s0 = as_f64(s0, "squash_penalty s0")
     check_rows(s0, "squash_penalty s0")
     m = policy["out_mean"].shape[0]
     pre_squash = {**policy, "output_activation": np.array("identity"), "out_mean": np.zeros(m), "out_std": np.ones(m)}

@@ -54,6 +54,12 @@ class RolloutCache(NamedTuple):
 
 def ucb_forward(eta: np.ndarray, beta: float, eps_sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eqs. (4)-(5): eta (M, B) -> mu, sigma, ucb, each (B,). Population variance (1/M)."""
+    return _ucb(as_f64(eta, "ucb_forward eta"), beta, eps_sigma)
+
+
+def _ucb(eta: np.ndarray, beta: float, eps_sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # `ucb_forward` for the rollout, whose eta is not user input: a NaN there is a diverging run, which
+    # its caller stops with a DivergenceError rather than a ValueError
     check_number(beta, "beta (eq. 5)", 0.0, np.inf, open_high=True)
     check_number(eps_sigma, "eps_sigma", 0.0, np.inf, open_low=True, open_high=True)
     if eta.ndim != 2 or eta.size == 0:
@@ -117,7 +123,7 @@ def _rollout(
     eps_sigma: float, state_box: StateBox | None, *, keep_cache: bool,
 ) -> tuple[Rollout, RolloutCache | None]:
     check_int(T, "rollout horizon T", 1)
-    check_number(gamma, "gamma (eq. 3)", 0.0, 1.0)
+    check_number(gamma, "gamma (eq. 3)", 0.0, 1.0, open_high=True)
     s0 = as_f64(s0, "initial states s0", (None, policy["W0"].shape[-2]))
     check_rows(s0, "initial states s0")
     M = model["W0"].shape[0]
@@ -139,7 +145,7 @@ def _rollout(
         eta = eta + gamma**t * r
     v, v_cache = forward(value, s) if keep_cache else (predict(value, s), None)
     eta = eta + gamma**T * v[..., 0]
-    mu, sigma, ucb = ucb_forward(eta, beta, eps_sigma)
+    mu, sigma, ucb = _ucb(eta, beta, eps_sigma)
     cache = None
     if keep_cache:
         cache = RolloutCache(tuple(policy_caches), tuple(model_caches), v_cache, gamma, beta, tuple(inside))

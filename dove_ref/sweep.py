@@ -220,7 +220,8 @@ def _run_on_ray(args: list[tuple], address: str) -> None:
 def parse_overrides(task: Task, items: list[str]) -> dict:
     """`--set` items FIELD=VALUE -> {field: value}, each read as the run scripts read `--FIELD`
     (flags.parse_field), and checked against `task`'s Config here rather than in every worker. The fields
-    of NOT_SET are refused: a variant's beta and M, the seed and K have their own flags."""
+    of NOT_SET are refused, the seed and K having their own flags; a beta or an M that contradicts a
+    variant is refused later, by `check_variants`."""
     fields = {f.name for f in dataclasses.fields(Config)}
     overrides = {}
     for item in items:

@@ -22,7 +22,7 @@ from dove_ref.runs import Task
 
 def pendulum_obs(th: np.ndarray, thdot: np.ndarray) -> np.ndarray:
     """(angle, angular velocity) -> the pendulum's observation [cos th, sin th, thdot]."""
-    return np.stack([np.cos(th), np.sin(th), thdot], axis=-1)
+    return sparse_pendulum.observation(np.stack([th, thdot], axis=-1))
 
 
 def mountain_car_obs(x: np.ndarray, v: np.ndarray) -> np.ndarray:

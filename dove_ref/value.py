@@ -21,6 +21,7 @@ from dove_ref.mlp import Params, activation_names, forward, n_layers, param_back
 
 def value_loss(value: Params, s0: np.ndarray, target: np.ndarray) -> tuple[float, Params]:
     """Eq. (6), value part: s0 (B, n), target ucb (B,) -> (L_value, dL_value/d value params)."""
+    s0 = as_f64(s0, "value_loss s0")
     check_rows(s0, "value_loss s0")
     target = as_f64(target, "value_loss target", s0.shape[:1])
     v, cache = forward(value, s0)
@@ -60,6 +61,7 @@ def explained_variance(v: np.ndarray, target: np.ndarray, std_floor: float) -> f
     with every tanh unit of a hidden layer saturated, and carries nothing past the horizon T. Ours, as
     CleanRL's PPO logs it for its critic.
     """
+    v, target = as_f64(v, "explained_variance v"), as_f64(target, "explained_variance target")
     if v.shape != target.shape or v.ndim != 1:
         raise ValueError(f"explained_variance: expected v and target of one shape (B,), got {v.shape}, {target.shape}")
     std = max(float(target.std()), check_number(std_floor, "explained_variance std_floor", 0.0, open_low=True))

@@ -22,7 +22,7 @@ def check_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarr
     """
     try:
         arr = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:  # OverflowError: an int beyond float64's range
         raise ValueError(
             f"{env_name}: expected a numeric action of shape {shape}, got {action!r} ({err})"
         ) from err
@@ -39,7 +39,10 @@ def check_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarr
 def check_batch(x: Any, size: int, name: str) -> np.ndarray:
     """`x` as a float64 array of shape (..., size) with finite entries, else ValueError: the pure functions
     of the envs (dynamics, reward, projections) take batches and must not turn a NaN into a number."""
-    arr = np.asarray(x, dtype=np.float64)
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as err:
+        raise ValueError(f"{name}: expected a numeric array of shape (..., {size}), got {type(x).__name__}") from err
     if arr.shape[-1:] != (size,):
         raise ValueError(f"{name}: expected shape (..., {size}), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -62,7 +65,7 @@ def check_finite(name: str, value: Any, env_name: str, nonnegative: bool = False
         if isinstance(value, (bool, np.bool_)):
             raise TypeError("a bool is not a number here")
         v = float(value)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
         raise ValueError(f"{env_name}: {name} must be {expected}, got {value!r}") from err
     if not (math.isfinite(v) and (v >= 0.0 or not nonnegative)):
         raise ValueError(f"{env_name}: {name} must be {expected}, got {value!r}")
@@ -78,7 +81,7 @@ def check_range(name: str, value: Any, env_name: str) -> tuple[float, float]:
     """Return `value` as a (low, high) pair of floats with low < high (either may be infinite)."""
     try:
         low, high = (float(v) for v in value)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
         raise ValueError(f"{env_name}: {name} must be a pair (low, high), got {value!r}") from err
     if math.isnan(low) or math.isnan(high) or not low < high:
         raise ValueError(f"{env_name}: {name} must be a pair (low, high) with low < high, got {value!r}")

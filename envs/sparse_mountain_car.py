@@ -86,8 +86,8 @@ def project_observation(obs: np.ndarray) -> np.ndarray:
 
 
 def goal(state: np.ndarray) -> np.ndarray:
-    """True (...,) at or past the goal position: x >= 0.45 (the velocity does not matter)."""
-    return np.asarray(state, dtype=np.float64)[..., 0] >= GOAL_POSITION
+    """True (...,) where states [x, v] (..., 2) are at or past the goal position: x >= 0.45 (whatever v)."""
+    return check_batch(state, 2, "mountain car goal: state [x, v]")[..., 0] >= GOAL_POSITION
 
 
 def _reward(next_state: np.ndarray, a: np.ndarray, ctrl_cost_weight: float) -> np.ndarray:

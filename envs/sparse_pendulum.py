@@ -59,7 +59,7 @@ def _dynamics(state: np.ndarray, action: np.ndarray) -> np.ndarray:
 
 def observation(state: np.ndarray) -> np.ndarray:
     """Observation [cos theta, sin theta, theta_dot] (..., 3), float64, of states (..., 2)."""
-    state = np.asarray(state, dtype=np.float64)
+    state = check_batch(state, 2, "pendulum observation: state [theta, theta_dot]")
     th, thdot = state[..., 0], state[..., 1]
     return np.stack([np.cos(th), np.sin(th), thdot], axis=-1)
 
@@ -79,8 +79,9 @@ def project_observation(obs: np.ndarray) -> np.ndarray:
 
 
 def goal(state: np.ndarray) -> np.ndarray:
-    """True (...,) where the pole is within 15 degrees of upright: |angle_normalize(theta)| <= 15 deg."""
-    th = np.asarray(state, dtype=np.float64)[..., 0]
+    """True (...,) where states (..., 2) have the pole within 15 degrees of upright:
+    |angle_normalize(theta)| <= 15 deg."""
+    th = check_batch(state, 2, "pendulum goal: state [theta, theta_dot]")[..., 0]
     return np.abs(angle_normalize(th)) <= GOAL_ANGLE
 
 

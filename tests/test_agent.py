@@ -316,7 +316,7 @@ def test_a_finite_but_runaway_objective_stops_the_run_naming_its_bound():
     a tiny factor puts the first policy step past it. The task Configs' default leaves room (README)."""
     env = pendulum()
     agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, divergence_factor=1e-12))
-    with pytest.raises(DivergenceError, match=r"^policy objective J \(eq. 5\) = \S+ in policy step 1 of "
+    with pytest.raises(DivergenceError, match=r"^policy objective J \(eq. 6\) = \S+ in policy step 1 of "
                        r"episode 1 exceeds \S+ = divergence_factor 1e-12 x .*; stopping the run$"):
         agent.train(env, episodes=1)
     assert agent.episode == 0

@@ -41,7 +41,9 @@ RULES = {"T": 2, "gamma": 0.9, "beta": 1.0, "eps_sigma": 1e-8}
         ({"beta": -1.0}, r"beta \(eq. 5\): expected a number in \[0, inf\), got -1.0"),
         ({"beta": np.nan}, r"beta \(eq. 5\)"),
         ({"beta": True}, r"beta \(eq. 5\)"),
-        ({"gamma": 1.5}, r"gamma \(eq. 3\): expected a number in \[0, 1\]"),
+        ({"gamma": 1.5}, r"gamma \(eq. 3\): expected a number in \[0, 1\)"),
+        ({"gamma": 1.0}, r"gamma \(eq. 3\): expected a number in \[0, 1\), got 1.0"),  # as Config.gamma
+        ({"beta": 10**400}, r"beta \(eq. 5\): expected a number in \[0, inf\)"),  # float() would overflow
         ({"T": 0}, r"rollout horizon T: expected an integer >= 1, got 0"),
         ({"T": 2.5}, r"rollout horizon T"),
         ({"eps_sigma": -1.0}, r"eps_sigma: expected a number in \(0, inf\)"),
@@ -81,6 +83,27 @@ def test_value_loss_and_squash_penalty_need_a_finite_nonempty_batch():
         squash_penalty(policy, np.zeros((0, 3)), 0.01)
     with pytest.raises(ValueError, match=r"explained_variance std_floor"):
         value.explained_variance(np.ones(4), np.ones(4), 0.0)
+
+
+def test_the_oracles_loss_functions_reject_nan_in_their_arrays():
+    policy, model, val = networks()
+    bad_s0 = S0.copy()
+    bad_s0[1, 2] = np.nan
+    match = r"value_loss s0: expected finite values, found 1 NaN/inf \(first at index \(1, 2\)"
+    with pytest.raises(ValueError, match=match):
+        value.value_loss(val, bad_s0, np.zeros(4))
+    with pytest.raises(ValueError, match="squash_penalty s0: expected finite values"):
+        squash_penalty(policy, bad_s0, 0.01)
+    with pytest.raises(ValueError, match="ucb_forward eta: expected finite values"):
+        rollout.ucb_forward(np.array([[0.0, np.inf], [1.0, 2.0]]), 1.0, 1e-8)
+    with pytest.raises(ValueError, match="explained_variance target: expected finite values"):
+        value.explained_variance(np.ones(2), np.array([np.nan, 1.0]), 1.0)
+    s, a, r = np.zeros((2, 4, 3)), np.zeros((2, 4, 1)), np.zeros((2, 4))
+    for args, match in [((s, a, np.full_like(s, np.nan), r), "model_loss s_next: expected finite values"),
+                        ((s, a, s, np.zeros((2, 3))), r"model_loss r: expected shape \(2, 4\), got \(2, 3\)"),
+                        ((s[0], a, s, r), r"model_loss s: expected shape \(\*, \*, \*\)")]:
+        with pytest.raises(ValueError, match=match):
+            ensemble.model_loss(model, *args)
 
 
 def test_an_empty_batch_passes_through_the_elementwise_blocks():
@@ -143,6 +166,8 @@ def test_as_f64_names_what_is_not_a_real_number(x, match):
         ({"beta": True}, r"Config.beta: expected a number, got True"),
         ({"model_lr": False}, r"Config.model_lr: expected a number"),
         ({"beta": float("inf")}, r"Config.beta: expected a finite beta >= 0"),
+        ({"beta": 10**400}, r"Config.beta: expected a number within float64's range, got an integer of 1329 bits"),
+        ({"perturb_cap": -(10**400)}, r"Config.perturb_cap: expected a number within float64's range"),
         ({"model_activation": ["tanh"]}, r"Config.model_activation: expected one of"),
     ],
 )
@@ -207,6 +232,17 @@ def test_overflowing_ucb_targets_stop_the_run_as_a_divergence():
         (lambda: hopper.HopperEnv(target_height="1.3m"), "target_height must be a finite number, got '1.3m'"),
         (lambda: sparse_pendulum.SparsePendulumEnv().reset(options={"randomize": "no"}), "must be True or False"),
         (lambda: sparse_mountain_car.SparseMountainCarEnv().reset(options={"randomize": 1}), "must be True or False"),
+        # the goal and observation functions take states (..., 2), not observations
+        (lambda: dove_envs.pendulum_goal(np.array([1.0, 0.0, 0.0])), r"pendulum goal: .* \(\.\.\., 2\), got \(3,\)"),
+        (lambda: dove_envs.pendulum_goal(np.array([np.nan, 0.0])), "pendulum goal: .* expected finite values"),
+        (lambda: dove_envs.pendulum_observation(np.zeros(3)), r"pendulum observation: .* \(\.\.\., 2\), got \(3,\)"),
+        (lambda: dove_envs.mountain_car_goal(np.array([0.5])), r"mountain car goal: .* \(\.\.\., 2\), got \(1,\)"),
+        (lambda: dove_envs.mountain_car_goal(np.array([np.nan, 0.0])), "mountain car goal: .* expected finite values"),
+        (lambda: dove_envs.mountain_car_goal("far"), r"mountain car goal: .* expected a numeric array"),
+        # integers beyond float64's range: a ValueError, not NumPy's OverflowError
+        (lambda: dove_envs.mountain_car_dynamics(np.array([10**400, 0]), np.zeros(1)), "expected a numeric array"),
+        (lambda: sparse_pendulum.SparsePendulumEnv().step(10**400), "expected a numeric action"),
+        (lambda: sparse_pendulum.SparsePendulumEnv(ctrl_cost_weight=10**400), "must be a finite number >= 0"),
     ],
 )
 def test_env_functions_and_arguments_reject_what_would_give_a_wrong_number(call, match):

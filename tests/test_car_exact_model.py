@@ -122,7 +122,7 @@ def test_a_continuation_that_diverges_stops_with_the_message(car_run, tmp_path, 
     with pytest.raises(SystemExit) as stop:
         exact().main([str(out), "--episodes", "2", "--set", "divergence_factor=1e-9", "--out", str(tmp_path / "c")])
     assert stop.value.code == 1
-    assert capsys.readouterr().out.startswith("stopped: policy objective J (eq. 5) = ")
+    assert capsys.readouterr().out.startswith("stopped: policy objective J (eq. 6) = ")
     assert not (tmp_path / "c").exists()
 
 

@@ -202,13 +202,13 @@ def test_a_diverging_run_stops_with_its_message_and_a_sweep_goes_on(tmp_path):
     task = tiny_task()
     summary = run(task, dataclasses.replace(task.config, divergence_factor=1e-12), tmp_path / "run", quiet=True)
     assert summary["episodes"] == 0 and summary["finished"]
-    assert summary["stopped"].startswith("policy objective J (eq. 5) = ")
+    assert summary["stopped"].startswith("policy objective J (eq. 6) = ")
     assert json.loads((tmp_path / "run" / "summary.json").read_text()) == summary
-    with pytest.raises(SystemExit, match=r"^# stopped: policy objective J \(eq. 5\)"):
+    with pytest.raises(SystemExit, match=r"^# stopped: policy objective J \(eq. 6\)"):
         main(task, ["--divergence_factor", "1e-12", "--out", str(tmp_path / "cli"), "--quiet"])
     summaries = sweep("sparse_pendulum", ["dve"], [0], tmp_path / "sweep", workers=1,
                       overrides={"K": 2, **TINY, "divergence_factor": 1e-12})
-    assert summaries[0]["finished"] and summaries[0]["stopped"].startswith("policy objective J (eq. 5) = ")
+    assert summaries[0]["finished"] and summaries[0]["stopped"].startswith("policy objective J (eq. 6) = ")
     assert "| dve | 0 | - |  (stopped: diverged) |" in table(tmp_path / "sweep", summaries, "return")
     assert variant_table(tmp_path / "sweep", summaries, "return").endswith("| dve | 1 | nan | nan | nan |")
 

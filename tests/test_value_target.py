@@ -69,6 +69,31 @@ def test_the_value_step_fits_v_to_targets_whose_bootstrap_is_the_slow_copy():
         np.testing.assert_array_equal(value_s[key], expected[key])
 
 
+def test_value_steps_against_a_slow_copy_all_descend_on_its_one_target():
+    """V' does not move between the value steps of an iteration, so each of them fits the same targets;
+    against V itself each step's targets are recomputed under the V the previous step left."""
+    agent, s0 = ready_agent()
+    cfg = dataclasses.replace(agent.config, value_steps=3)
+    slow = {**agent.value, "W1": 3.0 * agent.value["W1"], "b1": agent.value["b1"] + 1.0}
+    args = (agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt, s0, cfg)
+    (policy, value, _, value_opt), (_, _, first_loss) = policy_value_step(*args, value_target=slow)
+    for target_net in (slow, None):
+        expected, opt = agent.value, agent.value_opt
+        for step in range(3):
+            target = ucb_returns(policy, agent.model, target_net or expected, s0, **cfg.rollout_kwargs).ucb
+            loss, grads = value_loss(expected, s0, target)
+            if step == 0 and target_net is slow:
+                assert loss == first_loss
+            expected, opt = adam_step(expected, grads, opt, lr=cfg.value_lr, **cfg.adam_kwargs)
+        if target_net is slow:
+            assert all(np.array_equal(value[k], expected[k]) for k in value)
+            assert opt.step == value_opt.step == agent.value_opt.step + 3
+        else:  # the reference loop is the one without a slow copy
+            (_, plain, _, _), _ = policy_value_step(*args)
+            assert all(np.array_equal(plain[k], expected[k]) for k in plain)
+            assert not all(np.array_equal(plain[k], value[k]) for k in plain)
+
+
 def test_the_agent_keeps_no_slow_copy_at_tau_one_and_moves_it_after_each_iteration_below():
     """With B = 1 the iteration's targets are the same for every tau (V' starts as V, rescaled with it),
     so V ends the same, and V' = (1 - tau) R + tau V with one R, V's weights after the rescale."""
