@@ -11,12 +11,13 @@ from gymnasium import spaces
 
 from dove_ref import DOVE, Config, DivergenceError
 from dove_ref import agent as agent_module
-from dove_ref.adam import adam_step
+from dove_ref.adam import adam_init, adam_step
 from dove_ref.checkpoint import agent_state
 from dove_ref.iteration import policy_value_step
 from dove_ref.memory import initial_states
 from dove_ref.mlp import trainable_keys
-from dove_ref.rollout import ucb_returns
+from dove_ref.networks import squash_penalty
+from dove_ref.rollout import ucb_returns, ucb_rollout, ucb_rollout_backward
 from dove_ref.value import value_loss
 from tests.builders import TINY_AGENT as TINY
 from tests.builders import ready_agent
@@ -320,6 +321,33 @@ def test_a_finite_but_runaway_objective_stops_the_run_naming_its_bound():
                        r"episode 1 exceeds \S+ = divergence_factor 1e-12 x .*; stopping the run$"):
         agent.train(env, episodes=1)
     assert agent.episode == 0
+
+
+def test_the_policy_step_is_adam_ascent_on_j_minus_the_squash_penalty():
+    """Its update is Adam's on -(dJ - dP), with dJ from BPTT and dP from `squash_penalty` (each checked
+    against finite differences elsewhere); and a small first step from a fresh Adam state raises J - P."""
+    agent, s0 = ready_agent()
+    cfg = dataclasses.replace(agent.config, squash_penalty=0.5)
+    out, cache = ucb_rollout(agent.policy, agent.model, agent.value, s0, **cfg.rollout_kwargs)
+    dJ, _ = ucb_rollout_backward(agent.policy, agent.model, agent.value, out, cache)
+    P, dP = squash_penalty(agent.policy, s0, cfg.squash_penalty)
+    assert P > 0 and all(np.abs(dP[k]).max() > 0 for k in dP)
+    (policy, *_), (J, _, _) = policy_value_step(
+        agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt, s0, cfg)
+    assert J == out.J
+    ascent = {k: -(dJ[k] - dP[k]) for k in dJ}
+    expected, _ = adam_step(agent.policy, ascent, agent.policy_opt, lr=cfg.policy_lr, **cfg.adam_kwargs)
+    for key in expected:
+        np.testing.assert_array_equal(policy[key], expected[key])
+
+    def objective(policy_):
+        ucb = ucb_returns(policy_, agent.model, agent.value, s0, **cfg.rollout_kwargs)
+        return ucb.J - squash_penalty(policy_, s0, cfg.squash_penalty)[0]
+
+    fresh = adam_init(agent.policy, trainable_keys(agent.policy))
+    small = dataclasses.replace(cfg, policy_lr=1e-7)
+    (stepped, *_), _ = policy_value_step(agent.policy, agent.value, agent.model, fresh, agent.value_opt, s0, small)
+    assert objective(stepped) > objective(agent.policy)
 
 
 def test_value_steps_repeat_the_value_step_against_targets_under_the_updated_value():

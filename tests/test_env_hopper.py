@@ -12,6 +12,8 @@ from gymnasium.utils import seeding
 
 ID = "dove_envs/Hopper-v0"
 MAX_PENETRATION = 0.03
+EXACT = {"rel": 1e-12, "abs": 1e-15}
+"""pytest.approx tolerances for quantities that float64 computes to rounding (sums, products of constants)."""
 """Bound on any shape's depth in the ground (m); measured 0.6-1.3 cm over 10,000 bang-bang steps."""
 MAX_JOINT_GAP = 0.02
 """Bound on the distance between the two anchors of a hinge (m); measured about 4 mm."""
@@ -42,10 +44,10 @@ def test_masses_and_inertias_are_mujocos_capsules():
         mass, inertia = hopper.capsule_mass_inertia(half, radius)
         assert mass == pytest.approx(expected[name], rel=1e-8)
         assert env._bodies[name].mass == mass
-        assert env._bodies[name].moment == pytest.approx(inertia + (name != "torso") * hopper.ARMATURE)
+        assert env._bodies[name].moment == pytest.approx(inertia + (name != "torso") * hopper.ARMATURE, **EXACT)
     # A capsule of zero length is a sphere: I = 2/5 m r^2.
     mass, inertia = hopper.capsule_mass_inertia(0.0, 0.1)
-    assert inertia == pytest.approx(0.4 * mass * 0.01)
+    assert inertia == pytest.approx(0.4 * mass * 0.01, **EXACT)
 
 
 def test_reset_places_the_hopper_in_hopper_v5_coordinates():
@@ -55,7 +57,7 @@ def test_reset_places_the_hopper_in_hopper_v5_coordinates():
     assert joint_gap(env) < 1e-12
     foot = env._bodies["foot"]
     ends = [foot.local_to_world(p) for p in (env._shapes[3].a, env._shapes[3].b)]
-    assert ends[0] == pytest.approx((-0.13, 0.1)) and ends[1] == pytest.approx((0.26, 0.1))
+    assert ends[0] == pytest.approx((-0.13, 0.1), **EXACT) and ends[1] == pytest.approx((0.26, 0.1), **EXACT)
     # With noise, the bodies realise exactly the qpos and qvel that Hopper-v5 would sample.
     env = hopper.HopperEnv()
     for seed in range(5):
@@ -136,14 +138,14 @@ def test_reward_terms_and_info():
     _, reward, terminated, truncated, info = env.step(np.array([2.0, -0.5, 0.25]))  # a[0] clipped to 1
     assert info["x_velocity"] == pytest.approx((info["x_position"] - x_before) / 0.008, rel=1e-9)
     assert info["reward_forward"] == info["x_velocity"]
-    assert info["reward_ctrl"] == pytest.approx(-1e-3 * (1.0 + 0.25 + 0.0625))
+    assert info["reward_ctrl"] == pytest.approx(-1e-3 * (1.0 + 0.25 + 0.0625), **EXACT)
     assert info["healthy"] and info["reward_survive"] == 1.0
-    assert reward == pytest.approx(info["reward_forward"] + info["reward_survive"] + info["reward_ctrl"])
+    assert reward == pytest.approx(info["reward_forward"] + info["reward_survive"] + info["reward_ctrl"], **EXACT)
     assert not terminated and not truncated
     weighted = hopper.HopperEnv(forward_reward_weight=2.0, healthy_reward=0.5, ctrl_cost_weight=0.0)
     weighted.reset(seed=0)
     _, reward2, *_ = weighted.step(np.array([2.0, -0.5, 0.25]))
-    assert reward2 == pytest.approx(2.0 * info["x_velocity"] + 0.5)
+    assert reward2 == pytest.approx(2.0 * info["x_velocity"] + 0.5, **EXACT)
 
 
 def test_mbbl_reward_is_velocity_minus_height_and_control_costs_plus_one():
@@ -156,7 +158,7 @@ def test_mbbl_reward_is_velocity_minus_height_and_control_costs_plus_one():
         z = float(env.unwrapped._qpos_qvel()[0][1])
         ctrl = 0.1 * (1.0 + 0.25 + 0.0625) if step == 0 else 0.0
         assert info["reward_height"] == pytest.approx(-3.0 * (z - 1.3) ** 2, rel=1e-12, abs=1e-15)
-        assert info["reward_survive"] == 1.0 and info["reward_ctrl"] == pytest.approx(-ctrl)
+        assert info["reward_survive"] == 1.0 and info["reward_ctrl"] == pytest.approx(-ctrl, **EXACT)
         assert reward == pytest.approx(info["x_velocity"] + 1.0 - 3.0 * (z - 1.3) ** 2 - ctrl, rel=1e-12)
         assert obs[0] == np.float32(z) and not terminated
     assert not info["healthy"] and reward < -1.0  # fallen: no bonus to lose, but a height cost

@@ -250,7 +250,8 @@ def test_ucb_rollout_gradients(
     numeric = {k: numerical_param_vjp(lambda p: objective(p, s0), policy, k, dy, **FD) for k in trainable_keys(policy)}
     numeric_s0 = numerical_vjp(lambda x: objective(policy, x), s0, dy, **FD)
     assume(not watch.crossed)
-    # |f| <= sum_b |dy_b| * max |eta| (dy_b = 1/B for J)
+    # the scale of f: sum_b |dy_b| * max |eta| (dy_b = 1/B for J) bounds |f| at beta = 0; beyond it ucb may
+    # exceed max |eta| (sigma), and the floor is then below FD_RESOLUTION |f|, which is stricter, not looser
     floor = FD_RESOLUTION * (1.0 if d_ucb is None else float(np.abs(d_ucb).sum())) * float(np.abs(out.eta).max())
     assert sorted(grads) == sorted(trainable_keys(policy))
     for key in trainable_keys(policy):

@@ -84,6 +84,17 @@ def test_ensemble_network_gradients(hidden_activation, output_activation, seed, 
     check_mlp_gradients(params, x, rng)
 
 
+@pytest.mark.parametrize("output_activation", OUTPUT_ACTIVATIONS)
+@given(seed=seeds, d_in=dims, d_out=dims, M=st.integers(1, 5), B=st.integers(1, 6), ensemble=st.booleans())
+def test_a_network_without_hidden_layers_has_exact_gradients(output_activation, seed, d_in, d_out, M, B, ensemble):
+    """Config(policy_hidden=()) is accepted: x @ W0 + b0 goes straight to the output activation, and the
+    backward loop runs once, through it alone."""
+    rng = np.random.default_rng(seed)
+    params = random_mlp(rng, (d_in, d_out), "tanh", output_activation, members=M if ensemble else None)
+    assert mlp.n_layers(params) == 1
+    check_mlp_gradients(params, rng.standard_normal((M, B, d_in) if ensemble else (B, d_in)), rng)
+
+
 @given(seed=seeds, d_in=dims, d_out=dims, hidden=hidden_sizes)
 def test_forward_matches_the_documented_formula(seed, d_in, d_out, hidden):
     """y = out_mean + out_std * tanh(... swish(u @ W0 + b0) ...), u = (x - in_mean) / in_std, written out."""
@@ -131,11 +142,20 @@ def test_predict_equals_forward_and_leaves_its_input_alone(
 
 
 def test_activation_derivatives_at_extreme_inputs_are_finite():
+    """Both paths: f and df, and the in-place f_into and vjp_into that mlp.forward and backward use where
+    an activation has them, which must give the same numbers."""
     z = np.array([-1000.0, -50.0, -1.0, 0.0, 1.0, 50.0, 1000.0])
     for name, act in mlp.ACTIVATIONS.items():
         with np.errstate(invalid="raise", divide="raise"):  # no inf/inf or 0/0 on the way
             y = act.f(z)
             d = act.df(z, y)
+            if act.f_into is not None:
+                y_in_place, kept, tmp = z.copy(), np.empty_like(z) if act.keeps() else None, (z * 0, z * 0)
+                act.f_into(y_in_place, kept, tmp)
+                dh = np.ones_like(z)
+                act.vjp_into(kept, y_in_place, dh, tmp)
+                np.testing.assert_array_equal(y_in_place, y, err_msg=name)
+                np.testing.assert_array_equal(dh, d, err_msg=name)
         assert np.all(np.isfinite(y)) and np.all(np.isfinite(d)), name
 
 

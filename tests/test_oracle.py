@@ -304,7 +304,7 @@ own, noise-sized, scale. Any gradient above 1e-5 |f| is held to RTOL relative to
 
 def assert_gradient(f, case: oracle.Case, case_key: str, analytic: np.ndarray) -> None:
     numeric = numerical_param_vjp(f, case, case_key, np.array(1.0), **FD)
-    floor = FD_RESOLUTION * max(1.0, abs(f(case)))
+    floor = FD_RESOLUTION * abs(f(case))
     assert_grad_close(analytic, numeric, f"{case_key} (evaluate vs finite differences)", scale_floor=floor)
 
 
