@@ -51,6 +51,16 @@ Progress = Callable[[str, int, int], None]
 """on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
 
 
+RECORD_KEYS = ("episode", "return", "steps", "goal_steps", "model_loss", "J", "sigma", "value_loss",
+               "explained_variance", "s0_at_bounds", "value_loop_gain", "seconds")
+"""The keys of every record of `DOVE.train` (see its docstring), besides mean_<key> for its info_keys."""
+
+
+def record_keys(info_keys: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """Every key of a `DOVE.train` record with these info_keys."""
+    return RECORD_KEYS + tuple(f"mean_{key}" for key in info_keys)
+
+
 class DOVE:
     """The agent: networks, optimiser states, memory and RNG streams, trained by `train`."""
 
@@ -265,7 +275,7 @@ class DOVE:
         if isinstance(info_keys, str) or not all(isinstance(key, str) for key in info_keys):
             raise ValueError(f"train: expected info_keys to be a tuple of str, got {info_keys!r}")
         records = []
-        for _ in range(episodes):
+        for _ in range(episodes):  # the keys of each record: record_keys(info_keys)
             start = time.perf_counter()
             record = {"episode": self.episode + 1, **self.collect(env, on_progress, info_keys)}
             if on_progress is not None:

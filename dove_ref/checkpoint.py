@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -102,7 +103,11 @@ def load_checkpoint(
 
 def checkpoint_header(path: str | Path) -> tuple[str | None, Config, int]:
     """(task name or None if not saved, Config, episodes done) of a checkpoint, without restoring the agent
-    (np.load reads only the members asked for)."""
-    with np.load(path, allow_pickle=False) as data:
-        task = str(data["task"]) if "task" in data.files else None
-        return task, Config.from_dict(json.loads(str(data["config"]))), int(data["episode"])
+    (np.load reads only the members asked for). ValueError if it cannot be read as a checkpoint."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            task = str(data["task"]) if "task" in data.files else None
+            return task, Config.from_dict(json.loads(str(data["config"]))), int(data["episode"])
+    except (OSError, EOFError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: cannot be read as a checkpoint ({type(err).__name__}: {err}); "
+                         "expected a checkpoint.npz that save_checkpoint wrote") from err

@@ -53,9 +53,27 @@ def read_config(run_dir: Path) -> Config | None:
 
 
 def read_records(run_dir: Path) -> list[dict]:
-    """The records of run_dir/metrics.jsonl (none if it does not exist)."""
+    """The records of run_dir/metrics.jsonl (none if it does not exist). A last line without its newline
+    is left out: a run stopped while appending it had not checkpointed that episode. ValueError if any
+    other line is not a JSON record."""
     path = Path(run_dir) / "metrics.jsonl"
-    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    if not path.exists():
+        return []
+    text = path.read_text()
+    lines = text.split("\n")
+    complete, cut = lines[:-1], lines[-1]  # cut: "" after a final newline, else the unfinished line
+    records = []
+    for number, line in enumerate(complete, 1):
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}, line {number}: expected one JSON record per line ({err})") from err
+    if cut.strip():
+        try:
+            records.append(json.loads(cut))  # a file written by other means may end without a newline
+        except json.JSONDecodeError:
+            pass
+    return records
 
 
 def read_summary(run_dir: Path) -> dict | None:

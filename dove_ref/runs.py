@@ -70,14 +70,24 @@ class Task:
     project_states: Callable[[np.ndarray], np.ndarray] | None = None
     """Maps initial conditions onto valid observations (DOVE's `project_states`), or None."""
     goal: bool = True
-    """Whether the env has a goal region (info["in_goal"]): only then do runs and sweeps print when the
-    reward was first found and the goal steps."""
+    """Whether the env has a goal region (info["in_goal"]): only then do a run's closing line and the sweep's
+    lines and tables give the episode in which the reward was first found (and a run's, the goal steps)."""
 
     def make_env(self):
         import dove_envs  # noqa: F401  (registers the dove_envs/* ids)
         import gymnasium
 
         return gymnasium.make(self.env_id, **dict(self.env_kwargs))
+
+    def check_available(self) -> None:
+        """ValueError if the env cannot be made here for want of a package (MuJoCo's: the `mujoco` extra)."""
+        import gymnasium
+
+        try:
+            self.make_env().close()
+        except gymnasium.error.DependencyNotInstalled as err:
+            raise ValueError(f"{self.env_id} needs a package that is not installed: {err}. For MuJoCo's envs: "
+                             'pip install -e ".[mujoco]"') from err
 
 
 def build_parser(task: Task) -> argparse.ArgumentParser:
@@ -118,8 +128,9 @@ def check_variants(variants: list[str], overrides: dict) -> None:
             raise ValueError(f"{' '.join(f'{k}={overrides[k]}' for k in fixed)}: the variant {v} has "
                              f"{', '.join(f'{k} = {value}' for k, value in fixed.items())}")
         if (v == "dove" and overrides.get("beta") == 0.0) or (v != "single" and overrides.get("M", 2) < 2):
-            raise ValueError(f"beta/M: {v} with beta = {overrides.get('beta')} and M = {overrides.get('M')} "
-                             "is another variant (dove: beta > 0, M > 1; dve: beta 0, M > 1; single: M 1, beta 0)")
+            given = " ".join(f"{k}={overrides[k]}" for k in ("beta", "M") if k in overrides)
+            raise ValueError(f"{given}: not a {v} run (dove: beta > 0, M > 1; dve: beta 0, M > 1; single: M 1, "
+                             "beta 0)")
 
 
 def config_from_args(task: Task, args: argparse.Namespace) -> Config:
@@ -264,14 +275,15 @@ def keep_freed_memory() -> bool:
 def main(task: Task, argv: list[str] | None = None) -> dict:
     """Parse the command line and run; the body of every example script (it keeps freed memory in the
     process, see `keep_freed_memory`, and sets `blocks.set_threads` from --elementwise-threads). Bad flags,
-    a run directory the run may not write and a missing matplotlib for --plot are argparse errors, before
-    any training."""
+    a run directory the run may not write (or whose checkpoint cannot be read), an env whose package is
+    missing and a missing matplotlib for --plot are argparse errors, before any training."""
     parser = build_parser(task)
     args = parser.parse_args(argv)
     try:
         cfg = config_from_args(task, args)
         out = args.out or default_run_dir(task, args.variant, cfg)
         check_run_dir(task.name, cfg, out, resume=args.resume, overwrite=args.overwrite)
+        task.check_available()
         if args.plot:
             from dove_ref.plots import require_matplotlib
 

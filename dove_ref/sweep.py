@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dove_ref.agent import record_keys
 from dove_ref.checkpoint import checkpoint_header
 from dove_ref.config import Config
 from dove_ref.flags import parse_field, positive_int
@@ -206,11 +207,26 @@ def _last_mean(values: list[float], last: int) -> float:
     return sum(values[-last:]) / len(values[-last:]) if values else float("nan")
 
 
-def _run_on_ray(args: list[tuple], address: str) -> None:
+def require_ray():
+    """The ray module, or ImportError saying how to install it."""
     try:
         import ray
     except ImportError as err:
         raise ImportError('--ray needs ray: pip install -e ".[ray]"') from err
+    return ray
+
+
+def check_metrics(task_name: str, metrics: list[str]) -> None:
+    """ValueError unless every metric is a key of the task's run records (agent.record_keys)."""
+    keys = record_keys(TASKS[task_name].info_keys)
+    unknown = [m for m in metrics if m not in keys]
+    if unknown:
+        raise ValueError(f"--metric {' '.join(unknown)}: not a key of {task_name}'s records; expected one of "
+                         f"{', '.join(keys)}")
+
+
+def _run_on_ray(args: list[tuple], address: str) -> None:
+    ray = require_ray()
     ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
              runtime_env={"env_vars": {name: "1" for name in THREAD_VARS}})
     remote = ray.remote(num_cpus=1)(run_one)
@@ -279,6 +295,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
         if args.episodes is not None:
             overrides["K"] = args.episodes
         plan(args.task, args.variants, args.seeds, out, overrides)  # sweep() plans again; this is for the message
+        check_metrics(args.task, args.metric)
+        TASKS[args.task].check_available()
+        if args.ray is not None:
+            require_ray()
         if args.plot:
             from dove_ref.plots import require_matplotlib
 
@@ -288,7 +308,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     out.mkdir(parents=True, exist_ok=True)
     summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
                       ray_address=args.ray)
-    try:  # a wrong key loses nothing: the runs are saved, and the same command prints at once
+    try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
             print(table(out, summaries, metric, goal=TASKS[args.task].goal), flush=True)
             print(variant_table(out, summaries, metric), flush=True)

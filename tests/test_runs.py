@@ -13,7 +13,7 @@ import pytest
 
 from dove_ref import Config
 from dove_ref.checkpoint import load_checkpoint
-from dove_ref.run_files import read_config
+from dove_ref.run_files import read_config, read_records
 from dove_ref.runs import Task, keep_freed_memory, main, run
 from dove_ref.sweep import sweep, table, variant_table
 from dove_ref.tasks import TASKS
@@ -259,6 +259,55 @@ def test_resume_without_a_checkpoint_is_an_error_naming_the_directory(tmp_path, 
         main(tiny_task(), [*tiny_argv(tmp_path / "typo"), "--resume"])
     assert f"--resume: no checkpoint in {tmp_path / 'typo'}" in capsys.readouterr().err
     assert not (tmp_path / "typo").exists()
+
+
+def test_a_checkpoint_that_cannot_be_read_is_an_error_naming_it(tmp_path, capsys):
+    task = tiny_task()
+    main(task, tiny_argv(tmp_path))
+    path = tmp_path / "checkpoint.npz"
+    whole = path.read_bytes()
+    for broken in (b"", whole[: len(whole) // 2]):  # empty; cut off while copied
+        path.write_bytes(broken)
+        with pytest.raises(SystemExit) as exit_info:
+            main(task, [*tiny_argv(tmp_path), "--resume"])
+        assert exit_info.value.code == 2
+        assert f"{path}: cannot be read as a checkpoint" in capsys.readouterr().err
+
+
+def test_resume_leaves_out_a_metrics_line_cut_off_and_names_a_bad_one(tmp_path, capsys):
+    """A run stopped while appending an episode's line has not checkpointed that episode: resuming runs it
+    again, and the file then holds each episode once."""
+    task = tiny_task()
+    main(task, tiny_argv(tmp_path))
+    metrics = tmp_path / "metrics.jsonl"
+    whole = metrics.read_text()
+    metrics.write_text(whole + '{"episode": 2, "retu')
+    assert read_records(tmp_path) == [json.loads(whole)]
+    main(task, [*tiny_argv(tmp_path, episodes=2), "--resume"])
+    assert [r["episode"] for r in records(tmp_path)] == [1, 2]
+    metrics.write_text("not json\n" + metrics.read_text())
+    with pytest.raises(ValueError, match=r"metrics.jsonl, line 1: expected one JSON record per line"):
+        read_records(tmp_path)
+
+
+def test_an_env_whose_package_is_missing_and_a_variant_contradicted_are_argparse_errors(tmp_path, monkeypatch,
+                                                                                         capsys):
+    import gymnasium
+
+    with pytest.raises(SystemExit):
+        main(tiny_task(), [*tiny_argv(tmp_path / "M1"), "--variant", "dove", "--M", "1"])
+    assert "M=1: not a dove run (dove: beta > 0, M > 1;" in capsys.readouterr().err
+
+    def missing(self):
+        raise gymnasium.error.DependencyNotInstalled("No module named 'mujoco'")
+
+    monkeypatch.setattr(Task, "make_env", missing)
+    with pytest.raises(SystemExit):
+        main(tiny_task(), tiny_argv(tmp_path / "env"))
+    err = capsys.readouterr().err
+    assert "needs a package that is not installed: No module named 'mujoco'" in err
+    assert 'pip install -e ".[mujoco]"' in err
+    assert not (tmp_path / "M1").exists() and not (tmp_path / "env").exists()
 
 
 def test_resume_refuses_the_run_of_another_task(tmp_path):

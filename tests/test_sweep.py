@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from dove_ref import Config
+from dove_ref.agent import record_keys
 from dove_ref.run_files import read_config
 from dove_ref.runs import run
 from dove_ref.sweep import check_variants, main, parse_overrides, sweep, table, variant_table
@@ -128,9 +129,22 @@ def test_the_sweep_command_prints_a_table_per_metric_and_names_a_wrong_one(capsy
     assert "| variant | seed | first reward episode | return per episode |" in out
     assert "| sigma per episode |" in out and "\n| dve | 0 | " in out
     assert "| variant | runs | sigma, mean of the last 3 episodes over the runs | lowest | highest |" in out
-    with pytest.raises(SystemExit):  # after the (skipped, finished) run: nothing is lost
+    assert set(records(tmp_path / "dve-seed0")[0]) == set(record_keys(TASKS["sparse_pendulum"].info_keys))
+    with pytest.raises(SystemExit):
         main([*argv, "--metric", "sigmaa"])
-    assert "metric 'sigmaa' is not in the records" in capsys.readouterr().err
+    assert "--metric sigmaa: not a key of sparse_pendulum's records; expected one of episode, return," in (
+        capsys.readouterr().err)
+
+
+def test_a_wrong_metric_or_a_missing_ray_stops_the_sweep_before_any_run(tmp_path, monkeypatch, capsys):
+    with pytest.raises(SystemExit):
+        main(small(tmp_path, "--metric", "return", "mean_x_velocity"))  # the hopper's, not the pendulum's
+    assert "--metric mean_x_velocity: not a key of sparse_pendulum's records" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    with pytest.raises(SystemExit):
+        main(small(tmp_path, "--ray", "local"))
+    assert '--ray needs ray: pip install -e ".[ray]"' in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
 
 
 
@@ -160,8 +174,8 @@ def test_set_refuses_seed_k_and_what_contradicts_a_variant(tmp_path, capsys):
             parse_overrides(task, [item])
     for variants, overrides, match in ((["dve"], {"beta": 1.0}, "the variant dve has beta = 0.0"),
                                        (["dove", "single"], {"M": 3}, "the variant single has M = 1"),
-                                       (["dove"], {"beta": 0.0}, "dove with beta = 0.0"),
-                                       (["dve"], {"M": 1}, "dve with beta = None and M = 1")):
+                                       (["dove"], {"beta": 0.0}, r"^beta=0.0: not a dove run"),
+                                       (["dve"], {"M": 1}, r"^M=1: not a dve run \(dove: beta > 0")):
         with pytest.raises(ValueError, match=match):
             check_variants(variants, overrides)
     check_variants(["dove"], {"beta": 2.0, "M": 10})  # the README's probes: dove's own beta and M may change
