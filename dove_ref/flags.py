@@ -28,7 +28,7 @@ def parse_widths(text: str) -> tuple[int, ...]:
     if not text.strip():
         return ()
     parts = [part.strip() for part in text.split(",")]
-    if not all(part.isdigit() for part in parts):  # '128,,64' is a typo, not (128, 64)
+    if not all(part.isascii() and part.isdigit() for part in parts):  # '128,,64' is a typo, not (128, 64)
         raise argparse.ArgumentTypeError(
             f"expected hidden widths as comma-separated integers such as 128,128 ('' for none), got {text!r}")
     if any(int(part) < 1 for part in parts):
@@ -67,11 +67,26 @@ def parse_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
+def _digits(text: str) -> int | None:
+    # the integer that `text` spells in ASCII digits, else None ('²' and '٣' are digits to str.isdigit)
+    text = text.strip()
+    return int(text) if text.isascii() and text.isdigit() else None
+
+
 def positive_int(text: str) -> int:
     """An integer >= 1 (episodes, workers, threads)."""
-    if not (text.strip().isdigit() and int(text) >= 1):
+    value = _digits(text)
+    if value is None or value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return int(text)
+    return value
+
+
+def seed_int(text: str) -> int:
+    """A seed: an integer >= 0 (gymnasium refuses negative seeds; np.random.SeedSequence too)."""
+    value = _digits(text)
+    if value is None:
+        raise argparse.ArgumentTypeError(f"expected a seed, an integer >= 0, got {text!r}")
+    return value
 
 
 def flag_type(name: str) -> Callable[[str], object]:

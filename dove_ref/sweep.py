@@ -30,7 +30,7 @@ import numpy as np
 from dove_ref.agent import record_keys
 from dove_ref.checkpoint import checkpoint_header
 from dove_ref.config import Config
-from dove_ref.flags import parse_field, positive_int
+from dove_ref.flags import parse_field, positive_int, seed_int
 from dove_ref.run_files import (
     config_differences,
     read_config,
@@ -257,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("task", choices=sorted(TASKS))
     parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["dove", "dve", "single"],
                         help="variants to run, each once (default dove dve single)")
-    parser.add_argument("--seeds", nargs="+", type=_seed, default=[0, 1, 2, 3, 4],
+    parser.add_argument("--seeds", nargs="+", type=seed_int, default=[0, 1, 2, 3, 4],
                         help="seeds to run, each once (default 0 1 2 3 4)")
     episodes = ", ".join(f"{name} {task.config.K}" for name, task in TASKS.items())
     parser.add_argument("--episodes", type=positive_int,
@@ -278,12 +278,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plot", action="store_true",
                         help="draw learning curves of this command's runs (needs the 'plot' extra)")
     return parser
-
-
-def _seed(text: str) -> int:
-    if not text.isdigit():
-        raise argparse.ArgumentTypeError(f"expected a seed, an integer >= 0, got {text!r}")
-    return int(text)
 
 
 def main(argv: list[str] | None = None) -> list[dict]:

@@ -67,29 +67,50 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Callable
 
 THREAD_TIMEOUT = "14"
 """OPENBLAS_THREAD_TIMEOUT with --elementwise-threads > 1: 2^14 cycles (a few microseconds) of spinning
 after a product, against OpenBLAS's default of 2^28; 12 and 16 measured as well (README, Benchmark)."""
+THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""What --threads sets: `dove_ref.sweep.THREAD_VARS` (the tests check that they agree), not imported from there
+because importing dove_ref imports NumPy, and BLAS reads these only when NumPy is imported."""
+
+
+def at_least(minimum: int) -> Callable[[str], int]:
+    """A reader of integers >= `minimum`, with `dove_ref.flags.positive_int`'s message; not that reader itself,
+    for the reason of THREAD_VARS: the command line is read before NumPy is imported."""
+
+    def read(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = minimum - 1
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+        return value
+
+    return read
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", nargs="+", default=None, help="step sizes to run (pendulum hopper humanoid; default all)")
-    p.add_argument("--repeats", type=int, default=5, help="timed repetitions per measurement (default 5)")
-    p.add_argument("--warmup", type=int, default=1, help="untimed warm-up runs before them (default 1)")
-    p.add_argument("--rounds", type=int, default=1,
+    p.add_argument("--repeats", type=at_least(1), default=5, help="timed repetitions per measurement, >= 1 (default 5)")
+    p.add_argument("--warmup", type=at_least(0), default=1, help="untimed warm-up runs before them, >= 0 (default 1)")
+    p.add_argument("--rounds", type=at_least(1), default=1,
                    help="peak and step: alternate NumPy's repetitions and PyTorch's this many times, and pool "
-                        "each library's times (default 1), so that on a shared machine both sample the same "
+                        "each library's times (>= 1, default 1), so that on a shared machine both sample the same "
                         "stretch of time")
     p.add_argument("--json", metavar="FILE", default=None, help="also write the results as JSON to FILE")
     p.add_argument("--no-torch", action="store_true", help="skip the PyTorch comparison even if torch is importable")
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=at_least(1), default=None, metavar="N",
                    help="BLAS threads for NumPy (OPENBLAS/OMP/MKL_NUM_THREADS, set before NumPy is imported) and "
-                        "torch.set_num_threads(N); default: the BLAS default (all cores)")
-    p.add_argument("--elementwise-threads", type=int, default=1, metavar="N",
-                   help="share mlp's elementwise blocks among N threads (dove_ref.blocks.set_threads; default 1). "
+                        "torch.set_num_threads(N), N >= 1; default: the BLAS default (all cores)")
+    p.add_argument("--elementwise-threads", type=at_least(1), default=1, metavar="N",
+                   help="share mlp's elementwise blocks among N >= 1 threads (dove_ref.blocks.set_threads; "
+                        "default 1). "
                         f"With N > 1 it also sets OPENBLAS_THREAD_TIMEOUT={THREAD_TIMEOUT} before NumPy is imported "
                         "(unless it is set already), so that OpenBLAS's idle threads sleep instead of spinning on the "
                         "cores these threads need")
@@ -102,15 +123,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "faulted in afresh each time; --no-keep-memory leaves glibc's defaults alone")
     p.add_argument("--smoke", action="store_true",
                    help="tiny sizes everywhere (a run of a few seconds, for the tests; numbers mean nothing)")
-    args = p.parse_args(argv)
-    if args.repeats < 1 or args.rounds < 1 or args.warmup < 0 or args.elementwise_threads < 1:
-        p.error("--repeats, --rounds and --elementwise-threads must be >= 1, and --warmup >= 0")
-    return args
+    return p.parse_args(argv)
 
 
 ARGS = parse_args() if __name__ == "__main__" else None
 if ARGS is not None and ARGS.threads is not None:  # before NumPy is imported, or BLAS ignores it
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    for var in THREAD_VARS:
         os.environ[var] = str(ARGS.threads)
 if ARGS is not None and ARGS.elementwise_threads > 1:
     os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", THREAD_TIMEOUT)
@@ -274,7 +292,8 @@ def main(args: argparse.Namespace) -> dict:
         if importlib.util.find_spec("torch") is None:
             print("torch is not importable: skipping the PyTorch comparison", file=sys.stderr)
         else:
-            torch_proc = TorchProcess(args.threads or blas_threads(results["machine"]), args.keep_memory)
+            threads = blas_threads(results["machine"]) if args.threads is None else args.threads
+            torch_proc = TorchProcess(threads, args.keep_memory)
     try:
         run_parts(args, results, torch_proc)
     finally:

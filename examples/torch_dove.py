@@ -66,7 +66,8 @@ class Net:
 
 def ucb_rollout(policy: Net, model: Net, value: Net, s0: torch.Tensor, *, T: int, gamma: float, beta: float,
                 eps_sigma: float) -> dict[str, torch.Tensor]:
-    """eta (M, B) of eq. (4), every member starting at s0 (B, n); mu, sigma and ucb (B,) of eq. (5)."""
+    """eta (M, B) of eq. (3), every member starting at s0 (B, n); mu and sigma (B,) of eq. (4), eps_sigma added
+    under sigma's square root; ucb (B,) of eq. (5)."""
     M, n = model.params["W0"].shape[0], s0.shape[1]
     s = s0.expand(M, *s0.shape)
     eta = torch.zeros(s.shape[:2], dtype=torch.float64)

@@ -8,6 +8,8 @@ they are not needed) gives bit-for-bit the whole-array expressions that define i
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +17,8 @@ import pytest
 
 from dove_ref import blocks, mlp
 from dove_ref.normalizer import normalize_backward, normalize_forward
-from tests.builders import elementwise_threads, load_example
+from dove_ref.sweep import THREAD_VARS
+from tests.builders import EXAMPLES, elementwise_threads, load_example
 
 TIMING_KEYS = {"size", "median_s", "min_s", "max_s", "spread", "times_s"}
 
@@ -83,6 +86,39 @@ def test_help_describes_every_flag(capsys):
                  "--elementwise-threads", "--parts", "--keep-memory", "--no-keep-memory", "--smoke"):
         assert flag in printed
     assert f"OPENBLAS_THREAD_TIMEOUT={bench.THREAD_TIMEOUT}" in printed and "numbers mean nothing" in printed
+
+
+@pytest.mark.parametrize(("flag", "value", "minimum"), [
+    ("--threads", "-1", 1), ("--threads", "0", 1), ("--threads", "two", 1), ("--repeats", "0", 1),
+    ("--rounds", "0", 1), ("--elementwise-threads", "0", 1), ("--warmup", "-1", 0), ("--warmup", "1.5", 0),
+])
+def test_a_count_out_of_range_is_an_argparse_error_naming_the_flag(flag, value, minimum, capsys):
+    """--threads -1 used to reach torch.set_num_threads(-1) after NumPy's timings, and --threads 0 gave NumPy
+    OPENBLAS_NUM_THREADS=0 but torch the BLAS default; none of the counts gives 0 a meaning."""
+    bench = load_benchmark()
+    with pytest.raises(SystemExit) as exit_:
+        bench.parse_args([flag, value])
+    assert exit_.value.code == 2
+    assert f"argument {flag}: expected an integer >= {minimum}, got '{value}'" in capsys.readouterr().err
+    args = bench.parse_args(["--threads", "1", "--warmup", "0"])
+    assert args.threads == 1 and args.warmup == 0 and bench.parse_args([]).threads is None  # None: BLAS's default
+
+
+def test_the_command_line_is_checked_before_numpy_is_imported():
+    """Run as a script, a bad --threads stops at argparse before NumPy is imported (so before any timing): the
+    readers cannot come from dove_ref, which imports NumPy, and BLAS reads the thread variables only then."""
+    script = EXAMPLES / "benchmark.py"
+    code = (f"import runpy, sys\nsys.path.insert(0, {str(EXAMPLES)!r})\n"
+            f"sys.argv = [{str(script)!r}, '--threads', '-1', '--smoke', '--parts', 'env', '--warmup', '0']\n"
+            "try:\n    runpy.run_path(sys.argv[0], run_name='__main__')\n"
+            "except SystemExit as exit_:\n    print(exit_.code, 'numpy' in sys.modules)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.stdout.split() == ["2", "False"], (done.stdout, done.stderr)
+    assert "argument --threads: expected an integer >= 1, got '-1'" in done.stderr
+
+
+def test_the_thread_variables_are_the_sweeps():
+    assert load_benchmark().THREAD_VARS == THREAD_VARS
 
 
 def test_concurrent_part_times_one_copy_of_the_step_per_core(tmp_path, capsys):

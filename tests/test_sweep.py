@@ -190,6 +190,8 @@ def test_set_refuses_seed_k_and_what_contradicts_a_variant(tmp_path, capsys):
     (["--seeds", "0", "0"], "--seeds: 0 given more than once"),
     (["--variants", "dve", "dve"], "--variants: dve given more than once"),
     (["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0'"),
+    (["--episodes", "²"], "argument --episodes: expected an integer >= 1, got '²'"),  # a digit to str.isdigit
+    (["--seeds", "-1"], "argument --seeds: expected a seed, an integer >= 0, got '-1'"),
     (["--workers", "0"], "argument --workers: expected an integer >= 1, got '0'"),
     (["--workers", "-1"], "argument --workers: expected an integer >= 1, got '-1'"),
 ])
