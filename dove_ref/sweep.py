@@ -39,7 +39,7 @@ from dove_ref.run_files import (
     sweep_run_dir,
     write_json,
 )
-from dove_ref.runs import VARIANTS, Task, check_variants, keep_freed_memory, run
+from dove_ref.runs import VARIANTS, Task, check_variants, keep_freed_memory, outcome, run
 from dove_ref.tasks import TASKS
 
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -98,16 +98,18 @@ def _status(task_name: str, cfg: Config, directory: Path) -> str:
     saved = read_config(directory)
     if saved is None:
         return "run"
-    problems = config_differences(saved, cfg)
+    summary = read_summary(directory) or {}
     checkpoint = directory / "checkpoint.npz"
-    task, _, done = checkpoint_header(checkpoint) if checkpoint.exists() else (None, None, 0)
+    # a resume continues the checkpoint's Config (run_files.check_resume), a fresh start config.json's
+    task, run_cfg, done = checkpoint_header(checkpoint) if checkpoint.exists() else (None, saved, 0)
+    task = task or summary.get("task")  # older checkpoints do not hold their task
+    problems = config_differences(run_cfg, cfg)
     if task is not None and task != task_name:
         problems.insert(0, f"a run of {task}, not {task_name}")
     if cfg.K < done:
         problems.append(f"K: {done} episodes in the run, {cfg.K} given (--episodes may grow, not shrink)")
     if problems:
         raise ValueError(f"{directory}: " + "; ".join(problems))
-    summary = read_summary(directory) or {}
     if summary.get("stopped") or (summary.get("finished") and saved.K == cfg.K):
         return "skip"  # a stopped run would stop again, bit for bit
     return "resume" if checkpoint.exists() else "run"
@@ -162,11 +164,8 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
         with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
                                  initializer=_init_worker, initargs=(os.getpid(),)) as pool:
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
-                final = f"{summary['returns'][-1]:.4g}" if summary["returns"] else None
                 stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
-                # a task without a goal region has no reward to find (runs.Task.goal)
-                found = f"first_reward_episode={summary['first_reward_episode']} " if TASKS[task_name].goal else ""
-                print(f"# done {v} seed {s}: {found}final_return={final}{stopped}", flush=True)
+                print(f"# done {v} seed {s}: {outcome(TASKS[task_name], summary)}{stopped}", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     summaries = [read_summary(d) for _, _, d, _ in jobs]
     write_json(out / "summary.json", summaries)

@@ -15,7 +15,7 @@ from dove_ref import Config
 from dove_ref.agent import record_keys
 from dove_ref.run_files import read_config
 from dove_ref.runs import run
-from dove_ref.sweep import check_variants, main, parse_overrides, sweep, table, variant_table
+from dove_ref.sweep import check_variants, main, parse_overrides, plan, sweep, table, variant_table
 from dove_ref.tasks import TASKS
 from tests.test_runs import ROOT, TINY, records, without_time
 
@@ -165,6 +165,11 @@ def test_a_sweep_continues_a_finished_run_to_more_episodes_and_refuses_another_c
         main(small(out, "B=3", "--episodes", "2"))
     assert "dve-seed0: B: 2 in the run, 3 given" in capsys.readouterr().err
     assert len(records(out / "dve-seed0")) == 2
+    # a resume continues the checkpoint's Config: a config.json written over by other means does not hide it
+    config_json = out / "dve-seed0" / "config.json"
+    config_json.write_text(config_json.read_text().replace('"B": 2', '"B": 3'))
+    with pytest.raises(ValueError, match=r"dve-seed0: B: 2 in the run, 3 given"):
+        plan("sparse_pendulum", ["dve"], [0], out, {**TINY, "K": 3, "B": 3})
 
 
 def test_set_refuses_seed_k_and_what_contradicts_a_variant(tmp_path, capsys):
