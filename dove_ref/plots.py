@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dove_ref.run_files import read_records, run_metric, sweep_run_dir
+from dove_ref.run_files import first_reward_episode, read_records, run_metric, sweep_run_dir
 
 MAP_TITLES = {
     "reward_mean": "learned reward, mean over particles",
@@ -99,7 +99,7 @@ def plot_run(run_dir: Path) -> list[Path]:
     written.append(_map_panels(final, ["value", "return_std"], f"(B) value after episode {last}",
                                run_dir / "fig1_value.png"))
     written.append(_map_panels(final, ["action"], f"(C) policy after episode {last}", run_dir / "fig1_policy.png"))
-    first = next((r["episode"] for r in records if r["goal_steps"] > 0), None)
+    first = first_reward_episode(records)
     if first is not None and (run_dir / "maps" / f"ep{first:03d}.npz").exists():
         for label, ep in (("before", first - 1), ("after", first)):
             written.append(_map_panels(

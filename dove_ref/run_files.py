@@ -76,6 +76,11 @@ def read_records(run_dir: Path) -> list[dict]:
     return records
 
 
+def first_reward_episode(records: list[dict]) -> int | None:
+    """The first episode of these records with a step in the goal (a reward found), or None."""
+    return next((r["episode"] for r in records if r["goal_steps"] > 0), None)
+
+
 def read_summary(run_dir: Path) -> dict | None:
     """run_dir/summary.json, or None if there is none."""
     path = Path(run_dir) / "summary.json"

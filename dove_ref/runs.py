@@ -37,6 +37,7 @@ from dove_ref.run_files import (
     check_run_dir,
     clear_run,
     config_to_json,
+    first_reward_episode,
     read_records,
     read_summary,
     run_metric,
@@ -133,18 +134,22 @@ def check_variants(variants: list[str], overrides: dict) -> None:
                              "beta 0)")
 
 
+def variant_config(task: Task, variant: str, overrides: dict) -> Config:
+    """The Config of a run: the task's defaults, then the variant's beta and M, then `overrides`."""
+    return Config(**{**dataclasses.asdict(task.config), **VARIANTS[variant], **overrides})
+
+
 def config_from_args(task: Task, args: argparse.Namespace) -> Config:
-    """Task defaults, then the variant's overrides, then the flags given (flags not given are not in `args`)."""
-    values = dataclasses.asdict(task.config)
-    given = {k: v for k, v in vars(args).items() if k in values}
+    """`variant_config` with the flags given (flags not given are not in `args`)."""
+    given = {k: v for k, v in vars(args).items() if k in dataclasses.asdict(task.config)}
     check_variants([args.variant], given)
-    return Config(**{**values, **VARIANTS[args.variant], **given})
+    return variant_config(task, args.variant, given)
 
 
 def default_run_dir(task: Task, variant: str, cfg: Config) -> Path:
     """runs/<task>-<variant>[-beta<b>][-M<M>]-seed<seed>: the variant, the seed, and beta and M where they
     differ from the variant's; no other field (a run with other flags there is refused, check_run_dir)."""
-    base = Config(**{**dataclasses.asdict(task.config), **VARIANTS[variant], "seed": cfg.seed})
+    base = variant_config(task, variant, {"seed": cfg.seed})
     extra = "".join(f"-{k}{getattr(cfg, k):g}" for k in ("beta", "M") if getattr(cfg, k) != getattr(base, k))
     return Path("runs") / f"{task.name}-{variant}{extra}-seed{cfg.seed}"
 
@@ -177,7 +182,7 @@ def summarize(task: Task, variant: str, cfg: Config, records: list[dict], second
     goal = [r["goal_steps"] for r in records]
     return {
         "task": task.name, "env_id": task.env_id, "variant": variant, "seed": cfg.seed, "episodes": len(records),
-        "first_reward_episode": next((r["episode"] for r in records if r["goal_steps"] > 0), None),
+        "first_reward_episode": first_reward_episode(records),
         "returns": [r["return"] for r in records], "goal_steps": goal, "seconds": seconds,
         "finished": len(records) >= cfg.K or stopped is not None, "stopped": stopped,
     }

@@ -39,7 +39,7 @@ from dove_ref.run_files import (
     sweep_run_dir,
     write_json,
 )
-from dove_ref.runs import VARIANTS, Task, check_variants, keep_freed_memory, outcome, run
+from dove_ref.runs import VARIANTS, Task, check_variants, keep_freed_memory, outcome, run, variant_config
 from dove_ref.tasks import TASKS
 
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -49,9 +49,8 @@ NOT_SET = {"seed": "--seeds", "K": "--episodes"}
 
 
 def run_config(task_name: str, variant: str, seed: int, overrides: dict) -> Config:
-    """The Config of one run of a sweep: the task's, then the variant's, then the overrides, then the seed."""
-    task = TASKS[task_name]
-    return type(task.config)(**{**dataclasses.asdict(task.config), **VARIANTS[variant], **overrides, "seed": seed})
+    """The Config of one run of a sweep: runs.variant_config with the overrides and the seed."""
+    return variant_config(TASKS[task_name], variant, {**overrides, "seed": seed})
 
 
 def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) -> dict:
