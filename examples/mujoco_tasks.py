@@ -13,7 +13,7 @@ import sys
 from dove_ref.runs import main
 from dove_ref.tasks import TASKS
 
-MUJOCO_TASKS = ["reacher_mujoco", "hopper_mujoco", "half_cheetah_mujoco"]
+MUJOCO_TASKS = [name for name, task in TASKS.items() if not task.env_id.startswith("dove_envs/")]  # gymnasium's
 
 if __name__ == "__main__":
     usage = f"usage: python examples/mujoco_tasks.py {{{','.join(MUJOCO_TASKS)}}} [flags]"
