@@ -65,8 +65,8 @@ CASE_KEYS: dict[str, tuple[str, str]] = {
     "{net}/output_activation": ("() str", "g_out of layer k (random_case: tanh for policy, identity otherwise)"),
     "s0": ("(B, n)", "initial states of the rollout; every member starts from s0"),
     "T": ("() int64", "rollout horizon, >= 1"),
-    "gamma": ("()", "discount factor"),
-    "beta": ("()", "optimism: ucb = mu + beta * sigma"),
+    "gamma": ("()", "discount factor, in [0, 1)"),
+    "beta": ("()", "optimism: ucb = mu + beta * sigma, >= 0 (0: greedy)"),
     "eps_sigma": ("()", "sigma = sqrt(var + eps_sigma), > 0"),
     "squash_penalty": ("()", "weight lambda of the policy's squash penalty P (Config.squash_penalty), >= 0"),
     "batch/s": ("(M, b, n)", "model-learning batch, one per member: states"),
@@ -78,10 +78,10 @@ CASE_KEYS: dict[str, tuple[str, str]] = {
     "adam/m/{key}": ("shape of adam/param/{key}", "first moment m before the step"),
     "adam/v/{key}": ("shape of adam/param/{key}", "second moment v before the step, >= 0"),
     "adam/step": ("() int64", "steps already taken, >= 0 (this step is t = step + 1)"),
-    "adam/lr": ("()", "learning rate"),
-    "adam/beta1": ("()", "first-moment decay"),
-    "adam/beta2": ("()", "second-moment decay"),
-    "adam/eps": ("()", "added to sqrt(v_hat)"),
+    "adam/lr": ("()", "learning rate, > 0"),
+    "adam/beta1": ("()", "first-moment decay, in [0, 1)"),
+    "adam/beta2": ("()", "second-moment decay, in [0, 1)"),
+    "adam/eps": ("()", "added to sqrt(v_hat), > 0"),
 }
 """Every key of a case: pattern -> (shape, meaning). `net` is policy (d_0 = n, d_out = m), model
 (d_0 = n + m, d_out = n + 1, ensemble-stacked over M) or value (d_0 = n, d_out = 1)."""

@@ -24,8 +24,14 @@ _BATCH = ("batch/s", "batch/a", "batch/s_next", "batch/r")
 _NORMALISERS = ("in_mean", "in_std", "out_mean", "out_std")
 _ACTIVATION_KEYS = ("hidden_activation", "output_activation")
 _ADAM_PARTS = ("param", "grad", "m", "v")
-_BOUNDS = {"T": (1, False), "adam/step": (0, False), "eps_sigma": (0, True), "squash_penalty": (0, False)}
-"""Documented ranges (CASE_KEYS) of single keys: key -> (bound, strict); in_std, out_std and adam/v/* below."""
+_BOUNDS: dict[str, tuple[int, bool, int | None]] = {
+    "T": (1, False, None), "adam/step": (0, False, None), "gamma": (0, False, 1), "beta": (0, False, None),
+    "eps_sigma": (0, True, None), "squash_penalty": (0, False, None), "adam/lr": (0, True, None),
+    "adam/beta1": (0, False, 1), "adam/beta2": (0, False, 1), "adam/eps": (0, True, None),
+}
+"""Documented ranges (CASE_KEYS) of single keys, exactly those `evaluate`'s functions require (rollout.py,
+adam.py): key -> (low, strict, high), value > low if strict else >= low, and value < high unless high is None
+(finiteness is checked first); in_std, out_std and adam/v/* below."""
 
 
 # --- reading a case ------------------------------------------------------------------------------------
@@ -103,18 +109,23 @@ def _value_problem(key: str, kind: str | None, value: np.ndarray) -> str | None:
         return f"{key}: expected finite values, got {value[index]}" + (f" at index {index}" if index else "")
     head, _, name = key.partition("/")
     if key in _BOUNDS:
-        bound, strict = _BOUNDS[key]
+        bound, strict, high = _BOUNDS[key]
     elif (head in NETS and name in ("in_std", "out_std")) or key.startswith("adam/v/"):
-        bound, strict = 0, head != "adam"  # in_std, out_std > 0; adam/v >= 0
+        bound, strict, high = 0, head != "adam", None  # in_std, out_std > 0; adam/v >= 0
     else:
         return None
-    index = tuple(int(i) for i in np.unravel_index(int(np.argmin(value)), value.shape))
-    low = value[index].item()
-    if low > bound or (low == bound and not strict):
+    lowest, highest = (tuple(int(i) for i in np.unravel_index(int(arg(value)), value.shape))
+                       for arg in (np.argmin, np.argmax))
+    if value[lowest] < bound or (value[lowest] == bound and strict):
+        index = lowest
+    elif high is not None and value[highest] >= high:
+        index = highest
+    else:
         return None
     what = ("an integer" if kind == "int" else "a value") if scalar else "every entry"
+    want = f"{'>' if strict else '>='} {bound}" if high is None else f"in {'(' if strict else '['}{bound}, {high})"
     where = f" at index {index}" if index else ""
-    return f"{key}: expected {what} {'>' if strict else '>='} {bound}, got {low!r}{where}"
+    return f"{key}: expected {what} {want}, got {value[index].item()!r}{where}"
 
 
 def _fits(shape: tuple[int, ...], want: tuple[int | None, ...]) -> bool:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dove_ref.flags import parse_widths, positive_int
+from dove_ref.flags import parse_widths, positive_int, seed_int
 from dove_ref.mlp import ACTIVATIONS
 from dove_ref.oracle_compare import compare, discrepancies
 
@@ -40,10 +40,29 @@ def save_npz(path: str | Path, arrays: Mapping[str, np.ndarray]) -> None:
                 np.lib.format.write_array(f, np.asarray(value), allow_pickle=False)
 
 
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+"""How a zip archive (an .npz) begins: with a file, or empty."""
+
+
 def load_npz(path: str | Path) -> dict[str, np.ndarray]:
-    """Every array of an .npz file, loaded without pickles."""
-    with np.load(path, allow_pickle=False) as f:
-        return {key: f[key] for key in f.files}
+    """Every array of an .npz file, loaded without pickles. OSError if the file cannot be opened, ValueError
+    naming it if it is no .npz of arrays (empty, truncated, corrupt, a .npy, pickled objects)."""
+    with open(path, "rb") as fh:  # missing, a directory, no permission: an OSError that names the file
+        head = fh.read(4)
+        fh.seek(0)
+        if head not in _ZIP_MAGIC:  # np.load would read a .npy, or try a pickle and talk of trusting it
+            what = "it is empty" if not head else "a .npy file" if head == b"\x93NUM" else "not a zip archive"
+            raise ValueError(f"{path}: not an .npz file ({what})")
+        try:
+            with np.load(fh, allow_pickle=False) as f:
+                arrays = {key: f[key] for key in f.files}
+        except Exception as err:  # corrupt bytes raise anything: BadZipFile, zlib.error, EOFError, OSError, ...
+            detail = " ".join(str(err).split()) or type(err).__name__  # one line
+            raise ValueError(f"{path}: not a readable .npz file ({detail})") from err
+    for key, value in arrays.items():  # np.load gives the bytes of a member that is no .npy array
+        if not isinstance(value, np.ndarray):
+            raise ValueError(f"{path}: not a readable .npz file (member {key!r} is no .npy array)")
+    return arrays
 
 
 def export(path: str | Path, case: Mapping[str, np.ndarray], expected: Mapping[str, np.ndarray] | None = None) -> None:
@@ -62,7 +81,11 @@ def load(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]
     arrays = load_npz(path)
     if "format_version" not in arrays:
         raise ValueError(f"{path}: no format_version; not a file written by dove_ref.oracle export")
-    version = int(arrays.pop("format_version"))
+    stored = arrays.pop("format_version")
+    if stored.shape != () or not np.issubdtype(stored.dtype, np.integer):
+        raise ValueError(f"{path}: expected format_version as a 0-d integer array, got shape {stored.shape} "
+                         f"{stored.dtype}; not a file written by dove_ref.oracle export")
+    version = int(stored)
     if version != FORMAT_VERSION:
         raise ValueError(f"{path}: format_version {version}, this dove_ref reads {FORMAT_VERSION}; "
                          "re-export it with this version")
@@ -86,9 +109,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m dove_ref.oracle", description=oracle.__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("export", help="write one random case with its expected outputs to an .npz")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out", required=True, help="output .npz path")
+    p = export_parser = sub.add_parser("export", help="write one random case with its expected outputs to an .npz")
+    p.add_argument("--seed", type=seed_int, required=True, help="an integer >= 0")
+    p.add_argument("--out", required=True, help="output .npz path (its directory must exist)")
     for name, default in (("n", 3), ("m", 2), ("M", 3), ("B", 4), ("T", 3), ("batch", 5)):
         p.add_argument(f"--{name}", type=positive_int, default=default, help=f"(default {default})")
     p.add_argument("--hidden", type=parse_widths, default=(8,), help="hidden widths, comma-separated (default 8)")
@@ -109,7 +132,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "export":
         case = oracle.random_case(args.seed, n=args.n, m=args.m, M=args.M, B=args.B, T=args.T, hidden=args.hidden,
                                   activation=args.activation, batch=args.batch)
-        export(args.out, case)
+        try:
+            export(args.out, case)
+        except OSError as err:  # no such directory, a directory, no permission: a wrong option, like the others
+            export_parser.error(f"argument --out: cannot write {args.out!r}: {err.strerror or err}")
         print(f"wrote {args.out}: {len(case)} case keys, {len(oracle.output_keys(case))} expected outputs, "
               f"format_version {oracle.FORMAT_VERSION}")
         return 0
@@ -133,7 +159,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         for path in args.files:
             try:
                 case, expected = _load_expected(path)
-                actual = oracle.evaluate(case)
+                try:
+                    actual = oracle.evaluate(case)
+                except ValueError as err:  # an invalid case: say which file holds it
+                    raise ValueError(f"{path}: {err}") from err
             except (OSError, ValueError) as err:
                 print(f"error: {err}", file=sys.stderr)
                 status = 2

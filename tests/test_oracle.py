@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import io
+import re
 import subprocess
 import sys
 import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +87,10 @@ def test_random_case_overrides_per_network():
         (lambda c: c.update({"T": np.array(0)}), "T: expected an integer >= 1"),
         (lambda c: c.update({"value/hidden_activation": np.array("gelu")}), "value/hidden_activation"),
         (lambda c: c.pop("adam/v/W0"), "missing key 'adam/v/W0'"),
+        (lambda c: c.update({"gamma": np.array(1.0)}), "gamma: expected a value in [0, 1), got 1.0"),
+        (lambda c: c.update({"beta": np.array(-1.0)}), "beta: expected a value >= 0, got -1.0"),
+        (lambda c: c.update({"adam/lr": np.array(0.0)}), "adam/lr: expected a value > 0, got 0.0"),
+        (lambda c: c.update({"adam/beta2": np.array(1.0)}), "adam/beta2: expected a value in [0, 1), got 1.0"),
     ],
 )
 def test_check_case_names_the_problem(mutate, message):
@@ -92,6 +99,12 @@ def test_check_case_names_the_problem(mutate, message):
     with pytest.raises(ValueError, match="invalid oracle case") as info:
         oracle.evaluate(case)
     assert message in str(info.value)
+
+
+@pytest.mark.parametrize(("name", "value"), [("gamma", 1.0), ("gamma", -0.5), ("beta", -1.0)])
+def test_random_case_refuses_a_scalar_outside_its_range(name, value):
+    with pytest.raises(ValueError, match=re.escape(f"invalid oracle case:\n  {name}: expected a value")):
+        small_case(0, **{name: value})
 
 
 @pytest.mark.parametrize(("name", "value"), [("gamma", 0.5), ("beta", 1.0), ("eps_sigma", 0.01),
@@ -174,6 +187,16 @@ def test_check_case_rejects_non_finite_inputs(key, bad):
         ("value/out_std", np.zeros(1), "value/out_std: expected every entry > 0, got 0.0 at index (0,)"),
         ("value/in_std", np.array([1.0, 1.0, -3.0]), "value/in_std: expected every entry > 0, got -3.0 at index (2,)"),
         ("adam/v/b0", -np.ones(5), "adam/v/b0: expected every entry >= 0, got -1.0 at index (0,)"),
+        ("gamma", 1.0, "gamma: expected a value in [0, 1), got 1.0"),
+        ("gamma", -0.1, "gamma: expected a value in [0, 1), got -0.1"),
+        ("beta", -1.0, "beta: expected a value >= 0, got -1.0"),
+        ("adam/lr", 0.0, "adam/lr: expected a value > 0, got 0.0"),
+        ("adam/lr", -1e-3, "adam/lr: expected a value > 0, got -0.001"),
+        ("adam/beta1", 1.0, "adam/beta1: expected a value in [0, 1), got 1.0"),
+        ("adam/beta1", -0.5, "adam/beta1: expected a value in [0, 1), got -0.5"),
+        ("adam/beta2", 1.5, "adam/beta2: expected a value in [0, 1), got 1.5"),
+        ("adam/eps", 0.0, "adam/eps: expected a value > 0, got 0.0"),
+        ("adam/eps", -1e-8, "adam/eps: expected a value > 0, got -1e-08"),
     ],
 )
 def test_check_case_enforces_the_documented_ranges(key, value, message):
@@ -184,8 +207,36 @@ def test_check_case_enforces_the_documented_ranges(key, value, message):
 
 def test_check_case_accepts_the_ranges_boundaries():
     case = small_case(0)
-    case.update({"adam/step": np.array(0), "squash_penalty": np.array(0.0), "adam/v/W0": np.zeros((3, 5))})
+    case.update({"adam/step": np.array(0), "squash_penalty": np.array(0.0), "adam/v/W0": np.zeros((3, 5)),
+                 "gamma": np.array(0.0), "beta": np.array(0.0), "adam/beta1": np.array(0.0),
+                 "adam/beta2": np.array(0.0)})
     oracle.evaluate(case)
+
+
+def _documented_range(key: str) -> tuple[float, bool, float]:
+    """(low, strict, high) from a scalar's CASE_KEYS meaning (', > 0', ', >= 0' or ', in [0, 1)'); high is open."""
+    meaning = oracle.CASE_KEYS[key][1]
+    found = re.search(r", (>=|>) (\d+)( \(.*\))?$|, in \[(\d+), (\d+)\)$", meaning)
+    assert found, f"CASE_KEYS documents no range for {key!r}: {meaning!r}"
+    op, low, _, closed_low, high = found.groups()
+    return (float(low), op == ">", np.inf) if op else (float(closed_low), False, float(high))
+
+
+def test_every_scalar_documents_the_range_check_case_enforces():
+    """Inside the range CASE_KEYS gives, evaluate runs; just outside, check_case names the key (evaluate's
+    functions never see it)."""
+    for key in ("gamma", "beta", "eps_sigma", "squash_penalty", "adam/lr", "adam/beta1", "adam/beta2", "adam/eps"):
+        low, strict, high = _documented_range(key)
+        inside = [np.nextafter(low, np.inf) if strict else low]
+        outside = [low if strict else np.nextafter(low, -np.inf), low - 1.0]
+        if high < np.inf:
+            inside, outside = [*inside, np.nextafter(high, -np.inf)], [*outside, high, high + 1.0]
+        for value in inside:
+            oracle.evaluate({**small_case(0), key: np.array(value)})
+        want = f"in [{low:g}, {high:g})" if high < np.inf else f"{'>' if strict else '>='} {low:g}"
+        for value in outside:
+            problems = _problems({**small_case(0), key: np.array(value)})
+            assert problems == [f"  {key}: expected a value {want}, got {float(value)!r}"], (key, value)
 
 
 @pytest.mark.parametrize(
@@ -521,6 +572,85 @@ def test_cli_check_and_verify_refuse_a_file_without_expected_outputs(tmp_path, c
     assert oracle.main(["verify", str(bare), str(case_path)]) == 1
     out = capsys.readouterr().out
     assert f"FAIL: {bare}" in out and "outputs not stored in the file (1): J" in out and f"OK: {case_path}" in out
+
+
+def _unreadable(kind: str, good: Path) -> bytes:
+    """The bytes of a file that is not an .npz of arrays; `good` is an exported file."""
+    data = good.read_bytes()
+    if kind == "empty":
+        return b""
+    if kind == "truncated":
+        return data[:len(data) // 2]
+    if kind in ("corrupt_header", "corrupt_data"):  # a member's name in its header / its deflated bytes
+        flipped = bytearray(data)
+        flipped[len(data) // (3 if kind == "corrupt_header" else 2)] ^= 0xFF
+        return bytes(flipped)
+    if kind == "text":
+        return b"eta,mu\n1,2\n"
+    buffer = io.BytesIO()
+    if kind == "npy":
+        np.save(buffer, np.zeros(3))
+    elif kind == "object_array":
+        np.savez(buffer, eta=np.array([None], dtype=object))
+    else:  # a zip whose member is no .npy
+        with zipfile.ZipFile(buffer, "w") as zf:
+            zf.writestr("eta.txt", "1, 2")
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("kind", ["empty", "truncated", "corrupt_header", "corrupt_data", "text", "npy",
+                                  "object_array", "zip_of_text"])
+def test_cli_exits_2_with_one_line_naming_an_unreadable_file(tmp_path, capsys, kind):
+    good, bad = tmp_path / "good.npz", tmp_path / "bad.npz"
+    oracle.export(good, small_case(0))
+    bad.write_bytes(_unreadable(kind, good))
+    with pytest.raises(ValueError, match=re.escape(f"{bad}: not a")):
+        oracle.load_npz(bad)
+    for argv in (["check", str(bad), str(good)], ["check", str(good), str(bad)], ["verify", str(bad), str(good)]):
+        assert oracle.main(argv) == 2, argv
+        out, err = capsys.readouterr()
+        assert err.startswith(f"error: {bad}: not a") and err.count("\n") == 1, (argv, err)
+        assert out == ("" if argv[0] == "check" else f"OK: {good}\n"), argv  # verify goes on to the next file
+
+
+def test_load_npz_lets_an_unopenable_file_raise_its_oserror(tmp_path):
+    with pytest.raises(FileNotFoundError, match=re.escape("missing.npz")):
+        oracle.load_npz(tmp_path / "missing.npz")
+    with pytest.raises(IsADirectoryError):
+        oracle.load_npz(tmp_path)
+
+
+@pytest.mark.parametrize("version", [np.array(str(oracle.FORMAT_VERSION)), np.array([oracle.FORMAT_VERSION] * 2),
+                                     np.array(float(oracle.FORMAT_VERSION))])
+def test_load_refuses_a_format_version_that_is_no_0d_integer(tmp_path, capsys, version):
+    path = tmp_path / "case.npz"
+    oracle.save_npz(path, {**small_case(0), "format_version": version})
+    with pytest.raises(ValueError, match=re.escape(f"{path}: expected format_version as a 0-d integer array")):
+        oracle.load(path)
+    assert oracle.main(["verify", str(path)]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {path}: expected format_version")
+
+
+def test_cli_verify_names_the_file_of_an_invalid_case(tmp_path, capsys):
+    path, case = tmp_path / "case.npz", small_case(0)
+    oracle.export(path, {**case, "gamma": np.array(1.0)}, expected=oracle.evaluate(case))
+    assert oracle.main(["verify", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path}: invalid oracle case:") and "gamma: expected a value in [0, 1)" in err
+
+
+@pytest.mark.parametrize(("option", "message"), [
+    (["--seed", "-1"], "argument --seed: expected a seed, an integer >= 0, got '-1'"),
+    (["--out", "{tmp}/no_such_directory/c.npz"], "argument --out: cannot write '{tmp}/no_such_directory/c.npz': "),
+    (["--out", "{tmp}"], "argument --out: cannot write '{tmp}': "),
+])
+def test_cli_export_rejects_a_bad_seed_or_out_path(tmp_path, capsys, option, message):
+    given = {"--seed": "0", "--out": str(tmp_path / "c.npz"), option[0]: option[1].format(tmp=tmp_path)}
+    with pytest.raises(SystemExit) as info:
+        oracle.main(["export", *(word for pair in given.items() for word in pair)])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and message.format(tmp=tmp_path) in err and err.startswith("usage:"), err
+    assert not (tmp_path / "c.npz").exists()
 
 
 @pytest.mark.parametrize("option", [["--hidden", "0"], ["--hidden", "8,0"], ["--T", "0"], ["--M", "-1"],
