@@ -28,7 +28,7 @@ def torch_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg
     Returns (run, fresh): fresh() makes new leaf tensors and optimisers (untimed); run(state) does the
     step and returns (J, mean sigma, value loss)."""
     import torch
-    from torch_dove import Net, ucb_rollout
+    from torch_dove import Net, squash_penalty, ucb_rollout
 
     s0t = torch.tensor(s0, dtype=torch.float64)
     mod = Net(model, trainable=False)
@@ -45,7 +45,7 @@ def torch_step(policy: Params, value: Params, model: Params, s0: np.ndarray, cfg
         pol, val, val_fixed, p_opt, v_opt = state
         rollout = ucb_rollout(pol, mod, val_fixed, s0t, **ucb_args)  # V(s_T) enters J, but V is not trained here
         J = rollout["ucb"].mean()
-        penalty = cfg.squash_penalty * (pol.pre_output(s0t) ** 2).mean()  # Config.squash_penalty
+        penalty = squash_penalty(pol, s0t, cfg.squash_penalty)
         p_opt.zero_grad()
         (penalty - J).backward()  # ascend J - penalty
         p_opt.step()

@@ -80,3 +80,8 @@ def ucb_rollout(policy: Net, model: Net, value: Net, s0: torch.Tensor, *, T: int
     mu = eta.mean(dim=0)
     sigma = torch.sqrt(((eta - mu) ** 2).mean(dim=0) + eps_sigma)
     return {"eta": eta, "mu": mu, "sigma": sigma, "ucb": mu + beta * sigma}
+
+
+def squash_penalty(policy: Net, s0: torch.Tensor, weight: float) -> torch.Tensor:
+    """P = weight * mean(z^2), z the policy's pre-tanh output at s0 (B, n): Config.squash_penalty (ours)."""
+    return weight * (policy.pre_output(s0) ** 2).mean()

@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
-from torch_dove import Net, ucb_rollout
+from torch_dove import Net, squash_penalty, ucb_rollout
 
 from dove_ref import oracle
 
@@ -52,8 +52,7 @@ def torch_evaluate(case: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     out.update({f"dJ/policy/{key}": g for key, g in zip(policy.keys, grads)})
     out["dJ/s0"] = grads[-1]
 
-    # the squash penalty on the policy's pre-tanh output at s0 (ours, not the paper's)
-    P = float(case["squash_penalty"]) * (policy.pre_output(s0.detach()) ** 2).mean()
+    P = squash_penalty(policy, s0.detach(), float(case["squash_penalty"]))  # ours, not the paper's
     out["P"] = P
     grads = torch.autograd.grad(P, policy.parameters())
     out.update({f"dP/policy/{key}": g for key, g in zip(policy.keys, grads)})
