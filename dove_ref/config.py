@@ -211,17 +211,30 @@ class Config:
         return {"beta1": self.adam_beta1, "beta2": self.adam_beta2, "eps": self.adam_eps}
 
     def to_dict(self) -> dict:
-        """Plain JSON-ready dict of every field."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        """Every field as strict JSON takes it (config.json, checkpoints): tuples as lists, and an infinite
+        value (perturb_cap's default) as the string "inf" or "-inf", since strict JSON has no Infinity."""
+        def plain(v: object) -> object:
+            if isinstance(v, float) and np.isinf(v):
+                return "inf" if v > 0 else "-inf"
+            return list(v) if isinstance(v, tuple) else v
+
+        return {k: plain(v) for k, v in dataclasses.asdict(self).items()}
 
     @classmethod
     def from_dict(cls, data: dict) -> Config:
-        """Inverse of `to_dict`; unknown keys raise ValueError."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
+        """Inverse of `to_dict`; also reads the bare Infinity of older files (Python's json reads it as a
+        float). Unknown keys raise ValueError."""
+        fields = {f.name: f.type for f in dataclasses.fields(cls)}
+        unknown = set(data) - set(fields)
         if unknown:
             raise ValueError(f"Config: unknown fields {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+        def typed(k: str, v: object) -> object:
+            if fields[k] == "float" and v in ("inf", "-inf"):
+                return float(v)
+            return tuple(v) if isinstance(v, list) else v
+
+        return cls(**{k: typed(k, v) for k, v in data.items()})
 
 
 def field_docs() -> dict[str, str]:

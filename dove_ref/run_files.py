@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 from pathlib import Path
 
@@ -33,23 +32,10 @@ def write_json(path: Path, data: object) -> None:
     os.replace(tmp, path)
 
 
-def config_to_json(cfg: Config) -> dict:
-    """`cfg.to_dict()` with infinite values as "inf" / "-inf" (strict JSON has no Infinity)."""
-    return {k: (("inf" if v > 0 else "-inf") if isinstance(v, float) and math.isinf(v) else v)
-            for k, v in cfg.to_dict().items()}
-
-
-def config_from_json(data: dict) -> Config:
-    """Inverse of `config_to_json`; also reads older files, which hold the bare Infinity that Python's
-    json module wrote (and reads) by default."""
-    floats = {f.name for f in dataclasses.fields(Config) if f.type == "float"}
-    return Config.from_dict({k: float(v) if k in floats and v in ("inf", "-inf") else v for k, v in data.items()})
-
-
 def read_config(run_dir: Path) -> Config | None:
     """The Config in run_dir/config.json, or None if there is none."""
     path = Path(run_dir) / "config.json"
-    return config_from_json(json.loads(path.read_text())) if path.exists() else None
+    return Config.from_dict(json.loads(path.read_text())) if path.exists() else None
 
 
 def read_records(run_dir: Path) -> list[dict]:

@@ -36,7 +36,6 @@ from dove_ref.maps import Plane, plane_maps
 from dove_ref.run_files import (
     check_run_dir,
     clear_run,
-    config_to_json,
     first_reward_episode,
     read_records,
     read_summary,
@@ -213,7 +212,7 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
     else:
         clear_run(out)  # empty unless `overwrite` (check_run_dir)
         agent = DOVE(env.observation_space, env.action_space, cfg, project_states=task.project_states)
-    write_json(out / "config.json", config_to_json(cfg))
+    write_json(out / "config.json", cfg.to_dict())
     metrics_path.write_text("".join(json.dumps(r) + "\n" for r in records))
     if task.plane is not None and not (out / "maps" / "ep000.npz").exists():
         (out / "maps").mkdir(exist_ok=True)

@@ -342,6 +342,15 @@ def test_config_json_is_strict_json_and_older_files_with_infinity_still_read(tmp
     assert read_config(tmp_path).perturb_cap == float("inf")
     (tmp_path / "config.json").write_text(text.replace('"inf"', "Infinity"))  # as older runs wrote it
     assert read_config(tmp_path) == dataclasses.replace(task.config, K=1)
+    # the checkpoint holds the Config in the same strict JSON, and reads its older bare Infinity too
+    with np.load(tmp_path / "checkpoint.npz") as data:
+        state = {k: data[k] for k in data.files}
+    assert json.loads(str(state["config"]), parse_constant=refuse)["perturb_cap"] == "inf"
+    state["config"] = np.array(str(state["config"]).replace('"inf"', "Infinity"))
+    np.savez(tmp_path / "old.npz", **state)
+    env = task.make_env()
+    old = load_checkpoint(tmp_path / "old.npz", env.observation_space, env.action_space)
+    assert old.config == dataclasses.replace(task.config, K=1)
 
 
 def test_bad_flags_are_argparse_errors_that_name_the_flag(tmp_path, capsys):
