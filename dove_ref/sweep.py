@@ -226,7 +226,7 @@ def check_metrics(task_name: str, metrics: list[str]) -> None:
 def _run_on_ray(args: list[tuple], address: str) -> None:
     ray = require_ray()
     ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
-             runtime_env={"env_vars": {name: "1" for name in THREAD_VARS}})
+             runtime_env={"env_vars": {name: os.environ.get(name, "1") for name in THREAD_VARS}})  # as a local sweep
     remote = ray.remote(num_cpus=1)(run_one)
     ray.get([remote.remote(*a) for a in args])
 
