@@ -39,13 +39,13 @@ RULES = {"T": 2, "gamma": 0.9, "beta": 1.0, "eps_sigma": 1e-8}
     ("change", "match"),
     [
         ({"beta": -1.0}, r"beta \(eq. 5\): expected a number in \[0, inf\), got -1.0"),
-        ({"beta": np.nan}, r"beta \(eq. 5\)"),
-        ({"beta": True}, r"beta \(eq. 5\)"),
+        ({"beta": np.nan}, r"beta \(eq. 5\): expected a number in \[0, inf\), got nan"),
+        ({"beta": True}, r"beta \(eq. 5\): expected a number in \[0, inf\), got True"),
         ({"gamma": 1.5}, r"gamma \(eq. 3\): expected a number in \[0, 1\)"),
         ({"gamma": 1.0}, r"gamma \(eq. 3\): expected a number in \[0, 1\), got 1.0"),  # as Config.gamma
         ({"beta": 10**400}, r"beta \(eq. 5\): expected a number in \[0, inf\)"),  # float() would overflow
         ({"T": 0}, r"rollout horizon T: expected an integer >= 1, got 0"),
-        ({"T": 2.5}, r"rollout horizon T"),
+        ({"T": 2.5}, r"rollout horizon T: expected an integer >= 1, got 2.5"),
         ({"eps_sigma": -1.0}, r"eps_sigma: expected a number in \(0, inf\)"),
         ({"s0": np.full((4, 3), np.nan)}, r"initial states s0: expected finite values"),
         ({"s0": np.zeros((0, 3))}, r"initial states s0: expected a batch of shape \(B, d\) with B >= 1"),
