@@ -28,7 +28,7 @@ class Config:
     """Episodes (Algorithm 1, outer loop). Ours: on the sparse pendulum (seeds 0-4) the last seed to
     swing up and hold (seed 0) does so in episodes 23-25 on the Xeon and the AMD of the README; at K = 21 it
     ended at 0 of 200 goal steps on one of them, and at K = 20 at 42 on the other. On its AMD-Zen5, with
-    that machine's own BLAS kernels, seed 0 first holds in episode 27 ("On another machine")."""
+    the Haswell kernels that its environment sets, seed 0 first holds in episode 27 ("On another machine")."""
     N: int | None = None
     """Environment steps per episode (Algorithm 1) at most, as the env may end one earlier. None: the env's
     time limit (`spec.max_episode_steps`); an env without one needs N."""
