@@ -40,6 +40,11 @@ def as_f64(x: object, name: str, shape: tuple[int | None, ...] | None = None) ->
 _F64_MAX = float(np.finfo(np.float64).max)
 
 
+def beyond_float64(value: object) -> bool:
+    """True for an integer that float() cannot convert (OverflowError): |value| above float64's largest."""
+    return is_int(value) and abs(value) > _F64_MAX
+
+
 def is_real(value: object) -> bool:
     """True for a real number: a Python or NumPy int or float, not a bool."""
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
@@ -64,8 +69,7 @@ def check_number(
     """`value` as a float if it is a real number in the interval from low to high (each end closed
     unless open_*), else ValueError naming it and the interval. NaN is never in an interval, nor is an
     integer beyond float64's range."""
-    in_float_range = not (is_int(value) and abs(value) > _F64_MAX)  # float() of such an int overflows
-    ok = is_real(value) and in_float_range and (low < value if open_low else low <= value) and (
+    ok = is_real(value) and not beyond_float64(value) and (low < value if open_low else low <= value) and (
         value < high if open_high else value <= high)
     if not ok:
         interval = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"

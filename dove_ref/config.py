@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dove_ref.checks import is_int, is_real
+from dove_ref.checks import beyond_float64, is_int, is_real
 from dove_ref.mlp import ACTIVATIONS
 
 
@@ -147,7 +147,7 @@ class Config:
             value = getattr(self, field.name)
             if field.type == "float" and not is_real(value):
                 raise ValueError(f"Config.{field.name}: expected a number, got {value!r}")
-            if field.type == "float" and is_int(value) and abs(value) > float(np.finfo(np.float64).max):
+            if field.type == "float" and beyond_float64(value):
                 raise ValueError(f"Config.{field.name}: expected a number within float64's range, "
                                  f"got an integer of {abs(value).bit_length()} bits")
             if isinstance(value, (np.integer, np.floating)):  # NumPy scalars as Python numbers, for JSON
