@@ -80,11 +80,16 @@ class Task:
         return gymnasium.make(self.env_id, **dict(self.env_kwargs))
 
     def check_available(self) -> None:
-        """ValueError if the env cannot be made here for want of a package (MuJoCo's: the `mujoco` extra)."""
+        """ValueError if the env cannot be made here for want of a package (MuJoCo's: the `mujoco` extra).
+        It imports the env's module, which is where gymnasium checks its packages, without making the env."""
+        import dove_envs  # noqa: F401  (registers the dove_envs/* ids)
         import gymnasium
+        from gymnasium.envs import registration
 
+        entry_point = gymnasium.spec(self.env_id).entry_point
         try:
-            self.make_env().close()
+            if isinstance(entry_point, str):
+                registration.load_env_creator(entry_point)
         except gymnasium.error.DependencyNotInstalled as err:
             raise ValueError(f"{self.env_id} needs a package that is not installed: {err}. For MuJoCo's envs: "
                              'pip install -e ".[mujoco]"') from err

@@ -298,16 +298,27 @@ def test_an_env_whose_package_is_missing_and_a_variant_contradicted_are_argparse
         main(tiny_task(), [*tiny_argv(tmp_path / "M1"), "--variant", "dove", "--M", "1"])
     assert "M=1: not a dove run (dove: beta > 0, M > 1;" in capsys.readouterr().err
 
-    def missing(self):
+    def missing(entry_point):  # as gymnasium's MuJoCo module raises on import without mujoco
         raise gymnasium.error.DependencyNotInstalled("No module named 'mujoco'")
 
-    monkeypatch.setattr(Task, "make_env", missing)
+    monkeypatch.setattr(gymnasium.envs.registration, "load_env_creator", missing)
     with pytest.raises(SystemExit):
         main(tiny_task(), tiny_argv(tmp_path / "env"))
     err = capsys.readouterr().err
     assert "needs a package that is not installed: No module named 'mujoco'" in err
     assert 'pip install -e ".[mujoco]"' in err
     assert not (tmp_path / "M1").exists() and not (tmp_path / "env").exists()
+
+
+def test_a_mujoco_task_without_mujoco_is_an_argparse_error(tmp_path, capsys):
+    import importlib.util
+
+    if importlib.util.find_spec("mujoco") is not None:
+        pytest.skip("mujoco is installed")
+    with pytest.raises(SystemExit):
+        main(TASKS["reacher_mujoco"], ["--out", str(tmp_path / "reacher")])
+    assert 'Reacher-v5 needs a package that is not installed: MuJoCo is not installed' in capsys.readouterr().err
+    assert not (tmp_path / "reacher").exists()
 
 
 def test_resume_refuses_the_run_of_another_task(tmp_path):
