@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from dove_ref.adam import AdamState
 from dove_ref.agent import DOVE
 from dove_ref.config import Config
 from dove_ref.memory import Memory
+from dove_ref.oracle_files import load_npz
 
 CHECKPOINT_VERSION = 1
 
@@ -55,18 +55,40 @@ def _sub(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
     return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
 
 
+def _check_state(state: dict[str, np.ndarray], fresh: dict[str, np.ndarray]) -> None:
+    """ValueError naming the first array that `state` lacks, or holds with another kind, shape or NaN/inf,
+    than `fresh`, the state of a new agent of the same Config and spaces (memory: any number of rows)."""
+    for key, want in fresh.items():
+        if key not in state:
+            raise ValueError(f"checkpoint: no array {key!r}; expected every array that agent_state writes")
+        got = state[key]
+        rows = key.startswith("memory/")
+        shape_ok = got.shape[1:] == want.shape[1:] if rows else got.shape == want.shape
+        if got.dtype.kind != want.dtype.kind or got.ndim != want.ndim or not shape_ok:
+            expected = f"(rows, {', '.join(map(str, want.shape[1:]))})" if rows else str(want.shape)
+            raise ValueError(f"checkpoint: {key!r} is {got.dtype} {got.shape}; expected {want.dtype} {expected}")
+        if got.dtype.kind == "f" and not np.isfinite(got).all():
+            raise ValueError(f"checkpoint: {key!r} holds NaN or inf; expected finite numbers")
+    rows = {key: state[key].shape[0] for key in fresh if key.startswith("memory/")}
+    if len(set(rows.values())) > 1:
+        raise ValueError(f"checkpoint: memory's arrays differ in rows ({rows}); expected one transition per row")
+
+
 def restore_agent(
     state: dict[str, np.ndarray], observation_space: object, action_space: object,
     project_states: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> DOVE:
     """A DOVE agent whose every array and RNG stream equals the one `agent_state` saved.
 
-    `project_states` is not saved (a function): pass the one the agent was built with."""
-    version = int(state["checkpoint_version"])
+    ValueError if `state` is not such a state for these spaces: another version, a missing array, or one
+    of another shape or kind. `project_states` is not saved (a function): pass the one the agent was
+    built with."""
+    version = int(state["checkpoint_version"]) if "checkpoint_version" in state else None
     if version != CHECKPOINT_VERSION:
         raise ValueError(f"checkpoint: expected version {CHECKPOINT_VERSION}, got {version}")
     config = Config.from_dict(json.loads(str(state["config"])))
     agent = DOVE(observation_space, action_space, config, project_states=project_states)
+    _check_state(state, agent_state(agent))
     agent.policy, agent.value, agent.model = (_sub(state, f"{net}/") for net in ("policy", "value", "model"))
     agent.value_target = _sub(state, "value_target/") or None
     for net in ("policy", "value", "model"):
@@ -96,18 +118,30 @@ def load_checkpoint(
     path: str | Path, observation_space: object, action_space: object,
     project_states: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> DOVE:
-    """Restore an agent saved by `save_checkpoint` (see `restore_agent` for `project_states`)."""
-    with np.load(path, allow_pickle=False) as data:
-        return restore_agent({k: data[k] for k in data.files}, observation_space, action_space, project_states)
+    """Restore an agent saved by `save_checkpoint` (see `restore_agent` for `project_states`). ValueError
+    naming the file if it cannot be read or does not hold an agent for these spaces."""
+    state = _read(path)
+    try:
+        return restore_agent(state, observation_space, action_space, project_states)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from err
+
+
+def _read(path: str | Path) -> dict[str, np.ndarray]:
+    try:
+        return load_npz(path)  # every member, so that a corrupt one is found here, not in the middle of a run
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{path}: cannot be read as a checkpoint ({err}); "
+                         "expected a checkpoint.npz that save_checkpoint wrote") from err
 
 
 def checkpoint_header(path: str | Path) -> tuple[str | None, Config, int]:
-    """(task name or None if not saved, Config, episodes done) of a checkpoint, without restoring the agent
-    (np.load reads only the members asked for). ValueError if it cannot be read as a checkpoint."""
+    """(task name or None if not saved, Config, episodes done) of a checkpoint, without restoring the agent.
+    ValueError if any of its arrays cannot be read, or it holds no Config or episode counter."""
+    state = _read(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            task = str(data["task"]) if "task" in data.files else None
-            return task, Config.from_dict(json.loads(str(data["config"]))), int(data["episode"])
-    except (OSError, EOFError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as err:
+        task = str(state["task"]) if "task" in state else None
+        return task, Config.from_dict(json.loads(str(state["config"]))), int(state["episode"])
+    except (KeyError, ValueError) as err:  # no such member; not JSON, or not a Config
         raise ValueError(f"{path}: cannot be read as a checkpoint ({type(err).__name__}: {err}); "
                          "expected a checkpoint.npz that save_checkpoint wrote") from err

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dove_ref.oracle_files import load_npz
 from dove_ref.run_files import first_reward_episode, read_records, run_metric, sweep_run_dir
 
 MAP_TITLES = {
@@ -44,11 +45,6 @@ def require_matplotlib() -> None:
     """ImportError (with the install command) unless figures can be drawn: checked before a run with
     --plot starts training, not after it."""
     _pyplot()
-
-
-def _load_maps(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
 
 
 def _map_panels(maps: dict[str, np.ndarray], keys: list[str], title: str, path: Path) -> Path:
@@ -92,7 +88,7 @@ def plot_run(run_dir: Path) -> list[Path]:
     map_files = sorted((run_dir / "maps").glob("ep*.npz"))
     if not map_files:
         return written
-    final = _load_maps(map_files[-1])
+    final = load_npz(map_files[-1])
     last = len(map_files) - 1
     written.append(_map_panels(final, ["reward_mean", "reward_std"], f"(A) reward after episode {last}",
                                run_dir / "fig1_reward.png"))
@@ -103,7 +99,7 @@ def plot_run(run_dir: Path) -> list[Path]:
     if first is not None and (run_dir / "maps" / f"ep{first:03d}.npz").exists():
         for label, ep in (("before", first - 1), ("after", first)):
             written.append(_map_panels(
-                _load_maps(run_dir / "maps" / f"ep{ep:03d}.npz"), ["value", "return_std"],
+                load_npz(run_dir / "maps" / f"ep{ep:03d}.npz"), ["value", "return_std"],
                 f"({'D' if label == 'before' else 'E'}) {label} episode {first}, the first with reward",
                 run_dir / f"fig1_{label}_first_reward.png"))
     return written

@@ -22,6 +22,7 @@ import multiprocessing
 import os
 import threading
 import time
+from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -231,19 +232,19 @@ def _run_on_ray(args: list[tuple], address: str) -> None:
     ray.get([remote.remote(*a) for a in args])
 
 
-def parse_overrides(task: Task, items: list[str]) -> dict:
+def parse_overrides(task: Task, items: list[str], not_set: Mapping[str, str] = NOT_SET) -> dict:
     """`--set` items FIELD=VALUE -> {field: value}, each read as the run scripts read `--FIELD`
     (flags.parse_field), and checked against `task`'s Config here rather than in every worker. The fields
-    of NOT_SET are refused, the seed and K having their own flags; a beta or an M that contradicts a
-    variant is refused later, by `check_variants`."""
+    of `not_set` are refused, each naming what sets it (the sweep's seed and K have their own flags); a
+    beta or an M that contradicts a variant is refused later, by `check_variants`."""
     fields = {f.name for f in dataclasses.fields(Config)}
     overrides = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or key not in fields:
             raise ValueError(f"--set: expected FIELD=VALUE with a Config field, got {item!r}")
-        if key in NOT_SET:
-            raise ValueError(f"--set {item}: {key} is set by {NOT_SET[key]}, not --set")
+        if key in not_set:
+            raise ValueError(f"--set {item}: {key} is set by {not_set[key]}, not --set")
         overrides[key] = parse_field(key, value)
     dataclasses.replace(task.config, **overrides)  # raises ValueError on a bad value
     return overrides

@@ -47,6 +47,9 @@ from dove_ref.sweep import parse_overrides
 from dove_ref.tasks import TASKS
 
 TASK = TASKS["sparse_mountain_car"]
+NOT_SET = {"seed": "the run (its checkpoint holds the RNG states)",
+           "K": "--episodes, which counts the episodes to continue"}
+"""The Config fields that `--set` refuses here, with what sets them instead."""
 
 
 class ExactStepCache(NamedTuple):
@@ -122,7 +125,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--out {args.out}: expected another directory than the run's, which is only read")
     try:
         agent, _ = load_car_run(args.run)
-        agent.config = dataclasses.replace(agent.config, **parse_overrides(TASK, args.set))
+        overrides = parse_overrides(TASK, args.set, NOT_SET)
+        agent.config = dataclasses.replace(agent.config, **overrides)
     except ValueError as err:
         parser.error(str(err))
     if not args.learned:

@@ -111,14 +111,17 @@ def load_car_run(run_dir: Path) -> tuple[DOVE, list[int]]:
     path = run_dir / "checkpoint.npz"
     if not path.exists():
         raise ValueError(f"{run_dir}: no checkpoint.npz; expected the directory of a sparse_mountain_car run")
+    not_a_car_run = f"{run_dir}: expected a sparse_mountain_car run of at least one episode"
     task, _, _ = checkpoint_header(path)
+    if task not in (None, "sparse_mountain_car"):  # None: an older checkpoint, checked by its arrays' shapes
+        raise ValueError(not_a_car_run)
     car_task = TASKS["sparse_mountain_car"]
     env = car_task.make_env()
     # with the task's projection of initial conditions, so that an agent trained further trains as the run did
     agent = load_checkpoint(path, env.observation_space, env.action_space, car_task.project_states)
     records = read_records(run_dir)[: agent.episode]
-    if task not in (None, "sparse_mountain_car") or agent.memory.dims != (2, 1) or not records:
-        raise ValueError(f"{run_dir}: expected a sparse_mountain_car run of at least one episode")
+    if not records:
+        raise ValueError(not_a_car_run)
     return agent, [record["steps"] for record in records]
 
 

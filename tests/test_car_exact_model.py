@@ -135,3 +135,13 @@ def test_bad_arguments_are_usage_errors_before_anything_runs(car_run, tmp_path, 
         exact().main([str(run_dir), *[str(out) if arg == "RUN" else arg for arg in argv]])
     assert stop.value.code == 2 and capsys.readouterr().out == ""
     assert (out / "checkpoint.npz").read_bytes() == before
+
+
+@pytest.mark.parametrize("item, sets_it", [("K=20", "--episodes, which counts the episodes to continue"),
+                                           ("seed=3", "the run (its checkpoint holds the RNG states)")])
+def test_set_refuses_k_and_the_seed_naming_what_sets_them_here(car_run, item, sets_it, capsys):
+    _, out = car_run
+    with pytest.raises(SystemExit) as stop:
+        exact().main([str(out), "--set", item])
+    assert stop.value.code == 2
+    assert f"--set {item}: {item.split('=')[0]} is set by {sets_it}, not --set" in capsys.readouterr().err

@@ -274,6 +274,49 @@ def test_a_checkpoint_that_cannot_be_read_is_an_error_naming_it(tmp_path, capsys
         assert f"{path}: cannot be read as a checkpoint" in capsys.readouterr().err
 
 
+def test_a_checkpoint_with_a_corrupt_array_is_an_error_before_the_run(tmp_path, capsys):
+    """The Config and episode counter read, but a later member does not: found before training, not in it."""
+    import zipfile
+
+    task = tiny_task()
+    main(task, tiny_argv(tmp_path))
+    path = tmp_path / "checkpoint.npz"
+    with zipfile.ZipFile(path) as old:
+        members = {info.filename: old.read(info) for info in old.infolist()}
+    members["memory/s.npy"] = b"\x93NUMPY junk"
+    with zipfile.ZipFile(path, "w") as new:
+        for name, data in members.items():
+            new.writestr(name, data)
+    with pytest.raises(SystemExit) as exit_info:
+        main(task, [*tiny_argv(tmp_path), "--resume"])
+    assert exit_info.value.code == 2
+    assert f"{path}: cannot be read as a checkpoint" in capsys.readouterr().err
+    assert len(records(tmp_path)) == 1  # the run did not start
+
+
+def test_load_checkpoint_names_an_array_it_cannot_restore(tmp_path):
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    with np.load(tmp_path / "checkpoint.npz") as data:
+        state = {k: data[k] for k in data.files}
+    env = task.make_env()
+    w0 = state["policy/W0"]
+    for change, message in (
+            ({"policy/W0": w0[:-1]}, f"'policy/W0' is float64 {w0[:-1].shape}; expected float64 {w0.shape}"),
+            ({"policy/W0": np.full_like(w0, np.nan)}, "'policy/W0' holds NaN or inf; expected finite numbers"),
+            ({"memory/r": state["memory/r"][:-1]}, "memory's arrays differ in rows"),
+            ({"memory/s": state["memory/s"][:, :1]}, "'memory/s' is float64 (200, 1); expected float64 (rows, 3)"),
+            ({"opt/value/step": np.array(1.5)}, "'opt/value/step' is float64 (); expected int64 ()")):
+        bad = tmp_path / "bad.npz"
+        np.savez(bad, **{**state, **change})
+        with pytest.raises(ValueError, match="checkpoint: ") as err:
+            load_checkpoint(bad, env.observation_space, env.action_space)
+        assert f"{bad}: checkpoint: {message}" in str(err.value)
+    np.savez(bad, **{k: v for k, v in state.items() if k != "opt/model/v/W1"})
+    with pytest.raises(ValueError, match=r"no array 'opt/model/v/W1'; expected every array that agent_state writes"):
+        load_checkpoint(bad, env.observation_space, env.action_space)
+
+
 def test_resume_leaves_out_a_metrics_line_cut_off_and_names_a_bad_one(tmp_path, capsys):
     """A run stopped while appending an episode's line has not checkpointed that episode: resuming runs it
     again, and the file then holds each episode once."""
@@ -414,6 +457,14 @@ def test_plot_without_matplotlib_fails_before_any_training(tmp_path, monkeypatch
         main(tiny_task(), [*tiny_argv(tmp_path / "run"), "--plot"])
     assert 'figures need matplotlib: pip install -e ".[plot]"' in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_plot_draws_the_maps_and_the_learning_curve(tmp_path):
+    """Skipped without matplotlib (the `plot` extra, which CI does not install)."""
+    pytest.importorskip("matplotlib")
+    main(tiny_task(), [*tiny_argv(tmp_path), "--plot"])
+    for name in ("fig1_reward", "fig1_value", "fig1_policy", "learning_curve"):
+        assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
 
 def test_a_task_without_a_goal_does_not_report_reward_finding(tmp_path, capsys):
