@@ -1,4 +1,5 @@
-"""Figures: the panels of the paper's Figure 1 for a run, and Figure 2-style learning curves for a sweep.
+"""Figures and tables: the panels of the paper's Figure 1 for a run, and Figure 2-style learning curves
+and Markdown tables for a sweep.
 
 matplotlib is an optional extra (`pip install -e ".[plot]"`), imported only when a figure is drawn.
 
@@ -6,7 +7,7 @@ matplotlib is an optional extra (`pip install -e ".[plot]"`), imported only when
     python -m dove_ref.plots --sweep runs/sweep-sparse_pendulum   # learning curves of a sweep
 
 A sweep's curves are those of the runs its summary.json lists: the runs of the latest sweep command in
-that directory, the same runs as its tables.
+that directory, the same runs as its tables (`table`, `variant_table`, which need no matplotlib).
 """
 
 from __future__ import annotations
@@ -143,6 +144,40 @@ def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bool = True) -> str:
+    """A Markdown table of a sweep's runs: per (variant, seed), the first episode with a reward (if the
+    task has a goal, `goal`), `metric` (a key of the runs' records) in every episode, its mean over the last
+    `last` episodes, and seconds. A run stopped by a DivergenceError says so after its last episode."""
+    first_column = " first reward episode |" if goal else ""
+    header = f"| variant | seed |{first_column} {metric} per episode | mean, last {last} | seconds |"
+    rows = [header, "|---|---|" + ("---|" if goal else "") + "---|---|---|"]
+    for summary in summaries:
+        values = run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric)
+        first = f" {summary['first_reward_episode'] or '-'} |" if goal else ""
+        per_episode = " ".join(f"{v:.3g}" for v in values) + (" (stopped: diverged)" if summary.get("stopped") else "")
+        rows.append(f"| {summary['variant']} | {summary['seed']} |{first} {per_episode} | "
+                    f"{_last_mean(values, last):.3g} | {summary['seconds']:.0f} |")
+    return "\n".join(rows)
+
+
+def variant_table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
+    """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes, and its range
+    (all nan if a run of the variant stopped before its first episode ended)."""
+    tails: dict[str, list[float]] = {}
+    for summary in summaries:
+        values = run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric)
+        tails.setdefault(summary["variant"], []).append(_last_mean(values, last))
+    rows = [f"| variant | runs | {metric}, mean of the last {last} episodes over the runs | lowest | highest |",
+            "|---|---|---|---|---|"]
+    rows += [f"| {variant} | {len(t)} | {np.mean(t):.3g} | {np.min(t):.3g} | {np.max(t):.3g} |"  # nan-propagating
+             for variant, t in tails.items()]
+    return "\n".join(rows)
+
+
+def _last_mean(values: list[float], last: int) -> float:
+    return sum(values[-last:]) / len(values[-last:]) if values else float("nan")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -10,8 +10,9 @@ worker starts, each run directory is compared with the run asked for (`plan`): a
 same Config is skipped; one with fewer episodes than asked for (unfinished, or --episodes grew) is
 resumed; one of another Config (any field but K) is refused, naming the fields, and so is asking for
 fewer episodes than a run has. So a stopped sweep started again continues where it was. At the end,
-OUT/summary.json gathers the runs of this command, a table per --metric gives each run and
-each variant's mean over its seeds, and, with --plot, learning_curves_*.png shows the same runs.
+OUT/summary.json gathers the runs of this command, a table per --metric gives each run and each
+variant's mean over its seeds (`plots.table`, `plots.variant_table`), and, with --plot,
+learning_curves_*.png shows the same runs.
 """
 
 from __future__ import annotations
@@ -26,17 +27,15 @@ from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 from dove_ref.agent import record_keys
 from dove_ref.checkpoint import checkpoint_header
 from dove_ref.config import Config
 from dove_ref.flags import parse_field, positive_int, seed_int
+from dove_ref.plots import table, variant_table
 from dove_ref.run_files import (
     config_differences,
     read_config,
     read_summary,
-    run_metric,
     sweep_run_dir,
     write_json,
 )
@@ -170,40 +169,6 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
     summaries = [read_summary(d) for _, _, d, _ in jobs]
     write_json(out / "summary.json", summaries)
     return summaries
-
-
-def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bool = True) -> str:
-    """A Markdown table of a sweep's runs: per (variant, seed), the first episode with a reward (if the
-    task has a goal, `goal`), `metric` (a key of the runs' records) in every episode, its mean over the last
-    `last` episodes, and seconds. A run stopped by a DivergenceError says so after its last episode."""
-    first_column = " first reward episode |" if goal else ""
-    header = f"| variant | seed |{first_column} {metric} per episode | mean, last {last} | seconds |"
-    rows = [header, "|---|---|" + ("---|" if goal else "") + "---|---|---|"]
-    for summary in summaries:
-        values = run_metric(run_dir(out, summary["variant"], summary["seed"]), metric)
-        first = f" {summary['first_reward_episode'] or '-'} |" if goal else ""
-        per_episode = " ".join(f"{v:.3g}" for v in values) + (" (stopped: diverged)" if summary.get("stopped") else "")
-        rows.append(f"| {summary['variant']} | {summary['seed']} |{first} {per_episode} | "
-                    f"{_last_mean(values, last):.3g} | {summary['seconds']:.0f} |")
-    return "\n".join(rows)
-
-
-def variant_table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
-    """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes, and its range
-    (all nan if a run of the variant stopped before its first episode ended)."""
-    tails: dict[str, list[float]] = {}
-    for summary in summaries:
-        values = run_metric(run_dir(out, summary["variant"], summary["seed"]), metric)
-        tails.setdefault(summary["variant"], []).append(_last_mean(values, last))
-    rows = [f"| variant | runs | {metric}, mean of the last {last} episodes over the runs | lowest | highest |",
-            "|---|---|---|---|---|"]
-    rows += [f"| {variant} | {len(t)} | {np.mean(t):.3g} | {np.min(t):.3g} | {np.max(t):.3g} |"  # nan-propagating
-             for variant, t in tails.items()]
-    return "\n".join(rows)
-
-
-def _last_mean(values: list[float], last: int) -> float:
-    return sum(values[-last:]) / len(values[-last:]) if values else float("nan")
 
 
 def require_ray():

@@ -13,9 +13,10 @@ import pytest
 
 from dove_ref import Config
 from dove_ref.checkpoint import load_checkpoint
+from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
 from dove_ref.runs import Task, keep_freed_memory, main, run
-from dove_ref.sweep import sweep, table, variant_table
+from dove_ref.sweep import sweep
 from dove_ref.tasks import TASKS
 
 ROOT = Path(__file__).resolve().parents[1]

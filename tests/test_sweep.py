@@ -13,9 +13,10 @@ import pytest
 
 from dove_ref import Config
 from dove_ref.agent import record_keys
+from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config
 from dove_ref.runs import run
-from dove_ref.sweep import check_variants, main, parse_overrides, plan, sweep, table, variant_table
+from dove_ref.sweep import check_variants, main, parse_overrides, plan, sweep
 from dove_ref.tasks import TASKS
 from tests.test_runs import ROOT, TINY, records, without_time
 
