@@ -11,6 +11,15 @@ import numpy as np
 _F32_MAX = float(np.finfo(np.float32).max)
 
 
+def _real_array(x: Any) -> np.ndarray:
+    """`x` as float64; TypeError for strings, bools and complex numbers, which NumPy would convert (parse,
+    count as 0/1, drop the imaginary part) into a number that the caller did not give."""
+    kind = np.asarray(x).dtype.kind
+    if kind not in "iufO":
+        raise TypeError(f"dtype kind {kind!r} (strings, bools, complex) is not a real number")
+    return np.asarray(x, dtype=np.float64)
+
+
 def check_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarray:
     """Return `action` as a new float32 array of `shape`, or raise ValueError.
 
@@ -21,7 +30,7 @@ def check_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarr
     beyond float32's range are first clipped to it (each env clips to its own bounds afterwards).
     """
     try:
-        arr = np.asarray(action, dtype=np.float64)
+        arr = _real_array(action)
     except (TypeError, ValueError, OverflowError) as err:  # OverflowError: an int beyond float64's range
         raise ValueError(
             f"{env_name}: expected a numeric action of shape {shape}, got {action!r} ({err})"
@@ -40,9 +49,10 @@ def check_batch(x: Any, size: int, name: str) -> np.ndarray:
     """`x` as a float64 array of shape (..., size) with finite entries, else ValueError: the pure functions
     of the envs (dynamics, reward, projections) take batches and must not turn a NaN into a number."""
     try:
-        arr = np.asarray(x, dtype=np.float64)
+        arr = _real_array(x)
     except (TypeError, ValueError, OverflowError) as err:
-        raise ValueError(f"{name}: expected a numeric array of shape (..., {size}), got {type(x).__name__}") from err
+        raise ValueError(f"{name}: expected a numeric array of shape (..., {size}), got {type(x).__name__} "
+                         f"({err})") from err
     if arr.shape[-1:] != (size,):
         raise ValueError(f"{name}: expected shape (..., {size}), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -62,14 +72,18 @@ def check_finite(name: str, value: Any, env_name: str, nonnegative: bool = False
     """Return `value` as a float if it is a finite number (>= 0 if `nonnegative`), else raise ValueError."""
     expected = "a finite number >= 0" if nonnegative else "a finite number"
     try:
-        if isinstance(value, (bool, np.bool_)):
-            raise TypeError("a bool is not a number here")
-        v = float(value)
+        v = _number(value)
     except (TypeError, ValueError, OverflowError) as err:
         raise ValueError(f"{env_name}: {name} must be {expected}, got {value!r}") from err
     if not (math.isfinite(v) and (v >= 0.0 or not nonnegative)):
         raise ValueError(f"{env_name}: {name} must be {expected}, got {value!r}")
     return v
+
+
+def _number(value: Any) -> float:
+    if isinstance(value, (bool, np.bool_, str, bytes)):  # float() would read True as 1 and "0.5" as 0.5
+        raise TypeError(f"a {type(value).__name__} is not a number here")
+    return float(value)
 
 
 def check_nonnegative(name: str, value: Any, env_name: str) -> float:
@@ -80,7 +94,9 @@ def check_nonnegative(name: str, value: Any, env_name: str) -> float:
 def check_range(name: str, value: Any, env_name: str) -> tuple[float, float]:
     """Return `value` as a (low, high) pair of floats with low < high (either may be infinite)."""
     try:
-        low, high = (float(v) for v in value)
+        if isinstance(value, (str, bytes, dict)):
+            raise TypeError("not a pair")
+        low, high = (_number(v) for v in value)
     except (TypeError, ValueError, OverflowError) as err:
         raise ValueError(f"{env_name}: {name} must be a pair (low, high), got {value!r}") from err
     if math.isnan(low) or math.isnan(high) or not low < high:
@@ -95,9 +111,18 @@ def check_options(options: dict[str, Any] | None, allowed: Iterable[str], env_na
     if not isinstance(options, dict):
         raise ValueError(f"{env_name}: reset options must be a dict or None, got {type(options).__name__}")
     allowed = set(allowed)
-    unknown = sorted(set(options) - allowed)
+    unknown = sorted(set(options) - allowed, key=repr)  # keys of mixed types do not compare
     if unknown:
         raise ValueError(
             f"{env_name}: unknown reset option(s) {unknown}; allowed: {sorted(allowed) or 'none'}"
         )
     return options
+
+
+def check_outcome(obs: np.ndarray, reward: float, env_name: str) -> None:
+    """ValueError if a step or reset gave NaN or inf: finite but extreme constructor arguments (a huge gear,
+    reset noise or cost weight) can overflow the physics or the reward, and the agent must not learn it."""
+    if not (np.all(np.isfinite(obs)) and math.isfinite(reward)):
+        raise ValueError(f"{env_name}: the step gave a non-finite observation or reward (observation "
+                         f"{np.asarray(obs).tolist()}, reward {reward}); expected finite numbers: are the "
+                         "constructor's arguments of a sensible size?")

@@ -11,7 +11,15 @@ import pymunk
 from gymnasium import spaces
 
 from . import render
-from ._validation import check_action, check_bool, check_finite, check_nonnegative, check_options, check_range
+from ._validation import (
+    check_action,
+    check_bool,
+    check_finite,
+    check_nonnegative,
+    check_options,
+    check_outcome,
+    check_range,
+)
 
 # Physics (SI units; pymunk's x is MuJoCo's x, pymunk's y is MuJoCo's z).
 GRAVITY = 9.81
@@ -261,7 +269,9 @@ class HopperEnv(gym.Env):
         qpos = INIT_QPOS + self.np_random.uniform(low=-s, high=s, size=6)
         qvel = self.np_random.uniform(low=-s, high=s, size=6)
         self._build(qpos, qvel)  # a fresh Space: restoring bodies into an old one is not deterministic
-        return self._obs(*self._qpos_qvel()), {"x_position": float(qpos[0])}
+        obs = self._obs(*self._qpos_qvel())
+        check_outcome(obs, 0.0, "Hopper")
+        return obs, {"x_position": float(qpos[0])}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = np.clip(check_action(action, (3,), "Hopper").astype(np.float64), -1.0, 1.0)
@@ -294,8 +304,9 @@ class HopperEnv(gym.Env):
             "max_penetration": max(0.0, -lowest),
         }
         terminated = self.terminate_when_unhealthy and not healthy
-        reward = float(reward_forward + reward_survive - height_cost - ctrl_cost)
-        return self._obs(qpos, qvel), reward, terminated, False, info
+        reward, obs = float(reward_forward + reward_survive - height_cost - ctrl_cost), self._obs(qpos, qvel)
+        check_outcome(obs, reward, "Hopper")
+        return obs, reward, terminated, False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -101,7 +101,8 @@ def reward(state: np.ndarray, action: np.ndarray, ctrl_cost_weight: float = CTRL
     r = 1[x_{t+1} >= 0.45] - ctrl_cost_weight * clip(a, -1, 1)**2, the indicator evaluated on the state
     after the step. Equal to what `SparseMountainCarEnv.step` returns.
     """
-    return _reward(dynamics(state, action), _force(action), ctrl_cost_weight)
+    weight = check_nonnegative("ctrl_cost_weight", ctrl_cost_weight, "mountain car reward")
+    return _reward(dynamics(state, action), _force(action), weight)
 
 
 class SparseMountainCarEnv(gym.Env):
@@ -109,10 +110,12 @@ class SparseMountainCarEnv(gym.Env):
 
     ## Description
     The dynamics are exactly those of gymnasium's `MountainCarContinuous-v0` (power 0.0015, gravity
-    term 0.0025 cos 3x, x in [-1.2, 0.6], |v| <= 0.07, inelastic wall on the left): the state trajectory
-    is bit-identical to the original's under the same float32 actions. The original rounds its state to
-    float32 after each step; this env keeps a float64 `state` holding those float32 values (see
-    `dynamics`). The car is too weak to drive up the right hill directly and must swing back and forth.
+    term 0.0025 cos 3x, x in [-1.2, 0.6], |v| <= 0.07, inelastic wall on the left): from the same float32
+    state, the state trajectory is bit-identical to the original's under the same float32 actions. The
+    original rounds its state to float32 after each step; this env keeps a float64 `state` holding those
+    float32 values (see `dynamics`). It rounds a random start (below) to float32 too, where the original
+    steps once from its unrounded draw, so from `randomize` the two differ in the last bits from the
+    first step on. The car is too weak to drive up the right hill directly and must swing back and forth.
 
     ## Action Space
     `Box(-1.0, 1.0, (1,), float32)`: the push force. Finite out-of-range values are clipped, as the

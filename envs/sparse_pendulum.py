@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import render
-from ._validation import check_action, check_batch, check_bool, check_nonnegative, check_options
+from ._validation import check_action, check_batch, check_bool, check_nonnegative, check_options, check_outcome
 
 # Constants of gymnasium's Pendulum-v1.
 G = 10.0
@@ -26,7 +26,8 @@ EPISODE_STEPS = 200
 
 
 def angle_normalize(x: np.ndarray) -> np.ndarray:
-    """Wrap angles to [-pi, pi), exactly as Pendulum-v1 does (0 is upright)."""
+    """Wrap angles to [-pi, pi], exactly as Pendulum-v1 does (0 is upright; rounding in `%` can give pi
+    itself, just below -pi)."""
     return ((x + np.pi) % (2 * np.pi)) - np.pi
 
 
@@ -95,7 +96,8 @@ def reward(state: np.ndarray, action: np.ndarray, ctrl_cost_weight: float = CTRL
     r = 1[goal(dynamics(s, a))] - ctrl_cost_weight * u**2, with u the clipped float32 torque; the goal
     indicator is evaluated on the state after the step. Equal to what `SparsePendulumEnv.step` returns.
     """
-    return _reward(dynamics(state, action), _torque(action), ctrl_cost_weight)
+    weight = check_nonnegative("ctrl_cost_weight", ctrl_cost_weight, "pendulum reward")
+    return _reward(dynamics(state, action), _torque(action), weight)
 
 
 class SparsePendulumEnv(gym.Env):
@@ -179,7 +181,9 @@ class SparsePendulumEnv(gym.Env):
         in_goal = bool(goal(self.state))
         r = float(_reward(self.state, u, self.ctrl_cost_weight))
         self.last_u = float(u)
-        return self._obs(), r, False, False, {"in_goal": in_goal}
+        obs = self._obs()
+        check_outcome(obs, r, "SparsePendulum")
+        return obs, r, False, False, {"in_goal": in_goal}
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

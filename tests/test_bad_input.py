@@ -243,11 +243,44 @@ def test_overflowing_ucb_targets_stop_the_run_as_a_divergence():
         (lambda: dove_envs.mountain_car_dynamics(np.array([10**400, 0]), np.zeros(1)), "expected a numeric array"),
         (lambda: sparse_pendulum.SparsePendulumEnv().step(10**400), "expected a numeric action"),
         (lambda: sparse_pendulum.SparsePendulumEnv(ctrl_cost_weight=10**400), "must be a finite number >= 0"),
+        # strings, bools and complex numbers, which NumPy would turn into numbers
+        (lambda: sparse_pendulum.SparsePendulumEnv().step("1.5"), "expected a numeric action"),
+        (lambda: sparse_pendulum.SparsePendulumEnv().step(True), "expected a numeric action"),
+        (lambda: sparse_pendulum.SparsePendulumEnv().step(np.array([1 + 1j])), "expected a numeric action"),
+        (lambda: dove_envs.pendulum_dynamics([["3.0", "0"]], [["1.5"]]), "state .*expected a numeric array"),
+        (lambda: dove_envs.mountain_car_goal(np.array([[0.5 + 5j, 0]])), "expected a numeric array"),
+        (lambda: hopper.HopperEnv(healthy_z_range="12"), r"healthy_z_range must be a pair \(low, high\), got '12'"),
+        (lambda: hopper.HopperEnv(healthy_z_range={0.5: 1, 2.0: 2}), "healthy_z_range must be a pair"),
+        (lambda: hopper.HopperEnv(healthy_z_range=("0.5", 2)), "healthy_z_range must be a pair"),
+        (lambda: sparse_pendulum.SparsePendulumEnv(ctrl_cost_weight="0.5"), "must be a finite number >= 0, got '0.5'"),
+        # the pure reward functions check their weight as the constructors do
+        (lambda: dove_envs.pendulum_reward(np.zeros(2), np.zeros(1), np.nan), "pendulum reward: ctrl_cost_weight"),
+        (lambda: dove_envs.pendulum_reward(np.zeros(2), np.zeros(1), -5.0), "pendulum reward: ctrl_cost_weight"),
+        (lambda: dove_envs.mountain_car_reward(np.zeros(2), np.zeros(1), None), "mountain car reward: ctrl_cost"),
+        # reset options of mixed key types are named, not compared
+        (lambda: sparse_pendulum.SparsePendulumEnv().reset(options={1: True, "x": 2}), r"option\(s\) \['x', 1\]"),
+        (lambda: hopper.HopperEnv().reset(options={1: True, "x": 2}), r"unknown reset option\(s\) \['x', 1\]"),
     ],
 )
 def test_env_functions_and_arguments_reject_what_would_give_a_wrong_number(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+@pytest.mark.parametrize(("make", "reset_only"), [
+    (lambda: hopper.HopperEnv(gear=1e300), False),
+    (lambda: hopper.HopperEnv(reset_noise_scale=1e300), True),
+    (lambda: hopper.HopperEnv(height_cost_weight=1.0, target_height=1e300), False),
+    (lambda: sparse_pendulum.SparsePendulumEnv(ctrl_cost_weight=1e308), False),  # 1e308 * 2^2
+])
+def test_extreme_env_arguments_stop_at_the_first_non_finite_number(make, reset_only):
+    """Finite but extreme arguments pass the constructors' checks; the first NaN or inf they cause raises."""
+    env = make()
+    with pytest.raises(ValueError, match="gave a non-finite observation or reward"):
+        env.reset(seed=0)
+        assert not reset_only, "the reset should have raised"
+        env.step(env.action_space.high)
 
 
 def test_networks_take_a_generator_and_float64_arrays_only():
