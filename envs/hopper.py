@@ -7,7 +7,6 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-import pymunk
 from gymnasium import spaces
 
 from . import render
@@ -20,63 +19,13 @@ from ._validation import (
     check_outcome,
     check_range,
 )
+from .hopper_body import DT, DT_PHYSICS, FRAME_SKIP, INIT_QPOS, build, coordinates
 
-# Physics (SI units; pymunk's x is MuJoCo's x, pymunk's y is MuJoCo's z).
-GRAVITY = 9.81
-DT_PHYSICS = 0.002
-FRAME_SKIP = 4
-DT = DT_PHYSICS * FRAME_SKIP
-"""Control time step, 8 ms, as Hopper-v5 (4 x 2 ms)."""
-ITERATIONS = 20
-JOINT_DAMPING = 1.0
-ARMATURE = 1.0
-"""Imitates MuJoCo's joint armature 1 by adding 1 kg m^2 to the moment of each actuated link."""
-COLLISION_SLOP = 0.002
-GROUND_FRICTION = 1.0
-DENSITY = 1000.0
 VELOCITY_CLIP = 10.0
 EPISODE_STEPS = 1000
 MBBL_REWARD: dict[str, float] = {"healthy_reward": 0.0, "alive_bonus": 1.0, "height_cost_weight": 3.0,
                                  "ctrl_cost_weight": 0.1}
 """Constructor arguments that give MBBL's Hopper reward (Wang et al. 2019), the paper's benchmark."""
-
-
-def capsule_mass_inertia(half_length: float, radius: float, density: float = DENSITY) -> tuple[float, float]:
-    """Mass and moment about the centre, across the axis, of a capsule, as MuJoCo computes them.
-
-    A cylinder of length 2 * half_length plus two hemispheres: I = m_c (3 r^2 + h^2) / 12
-    + m_s (2 r^2 / 5 + h^2 / 4 + 3 h r / 8), with h = 2 * half_length and m_s the mass of both ends.
-    """
-    h, r = 2.0 * half_length, radius
-    m_cyl = density * math.pi * r * r * h
-    m_sph = density * 4.0 / 3.0 * math.pi * r**3
-    inertia = m_cyl * (3 * r * r + h * h) / 12 + m_sph * (2 * r * r / 5 + h * h / 4 + 3 * h * r / 8)
-    return m_cyl + m_sph, inertia
-
-
-# Links of Hopper-v5's XML in its initial pose: centre, half length, radius, axis ("v" along z, "h"
-# along x), friction. MuJoCo's geoms have friction 0.9 (the foot 2.0) and combine it by max with the
-# floor's 1; pymunk multiplies it with the ground's 1, so 1.0 (2.0) here gives the same contacts.
-# Masses: 3.6652, 4.0579, 2.7814, 5.3156 kg.
-LINKS: dict[str, tuple[tuple[float, float], float, float, str, float]] = {
-    "torso": ((0.0, 1.25), 0.2, 0.05, "v", 1.0),
-    "thigh": ((0.0, 0.825), 0.225, 0.05, "v", 1.0),
-    "leg": ((0.0, 0.35), 0.25, 0.04, "v", 1.0),
-    "foot": ((0.065, 0.1), 0.195, 0.06, "h", 2.0),
-}
-# Hinges (parent, child, anchor in the initial pose, range of child.angle - parent.angle in radians).
-# pymunk's counter-clockwise angles equal MuJoCo's joint angles about the axis (0, -1, 0).
-JOINTS: tuple[tuple[str, str, tuple[float, float], tuple[float, float]], ...] = (
-    ("torso", "thigh", (0.0, 1.05), (math.radians(-150.0), 0.0)),
-    ("thigh", "leg", (0.0, 0.6), (math.radians(-150.0), 0.0)),
-    ("leg", "foot", (0.0, 0.1), (math.radians(-45.0), math.radians(45.0))),
-)
-INIT_QPOS = np.array([0.0, 1.25, 0.0, 0.0, 0.0, 0.0])
-"""[x, z, torso angle, thigh, leg, foot] at rest, as Hopper-v5's init_qpos."""
-
-
-def _cross(w: float, r: pymunk.Vec2d) -> pymunk.Vec2d:
-    return pymunk.Vec2d(-w * r.y, w * r.x)
 
 
 class HopperEnv(gym.Env):
@@ -182,71 +131,8 @@ class HopperEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         high = np.array([np.inf] * 5 + [VELOCITY_CLIP] * 6, dtype=np.float32)
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
-        self._build(INIT_QPOS, np.zeros(6))
+        self._body = build(INIT_QPOS, np.zeros(6))
 
-    # --- physics -----------------------------------------------------------------------------------
-
-    def _build(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Create a new Space with the hopper in generalised coordinates (qpos, qvel) as Hopper-v5's."""
-        space = pymunk.Space()
-        space.gravity = (0.0, -GRAVITY)
-        space.iterations = ITERATIONS
-        space.collision_slop = COLLISION_SLOP
-        ground = pymunk.Poly(space.static_body, [(-1e3, -1.0), (1e4, -1.0), (1e4, 0.0), (-1e3, 0.0)])
-        ground.friction = GROUND_FRICTION
-        space.add(ground)
-
-        angles = {"torso": -float(qpos[2])}  # pymunk angles are counter-clockwise, MuJoCo's rooty is not
-        omegas = {"torso": -float(qvel[2])}
-        for (parent, child, _, _), q, qd in zip(JOINTS, qpos[3:], qvel[3:]):
-            angles[child] = angles[parent] + float(q)
-            omegas[child] = omegas[parent] + float(qd)
-        centers = {"torso": pymunk.Vec2d(float(qpos[0]), float(qpos[1]))}
-        velocities = {"torso": pymunk.Vec2d(float(qvel[0]), float(qvel[1]))}
-        anchors = {}
-        for parent, child, anchor0, _ in JOINTS:
-            c_p0, c_i0 = pymunk.Vec2d(*LINKS[parent][0]), pymunk.Vec2d(*LINKS[child][0])
-            anchor = centers[parent] + (pymunk.Vec2d(*anchor0) - c_p0).rotated(angles[parent])
-            v_anchor = velocities[parent] + _cross(omegas[parent], anchor - centers[parent])
-            centers[child] = anchor + (c_i0 - pymunk.Vec2d(*anchor0)).rotated(angles[child])
-            velocities[child] = v_anchor + _cross(omegas[child], centers[child] - anchor)
-            anchors[child] = anchor
-
-        no_self_collision = pymunk.ShapeFilter(group=1)
-        self._bodies: dict[str, pymunk.Body] = {}
-        self._shapes: list[pymunk.Segment] = []
-        for name, (_, half, radius, axis, friction) in LINKS.items():
-            mass, moment = capsule_mass_inertia(half, radius)
-            body = pymunk.Body(mass, moment + (ARMATURE if name != "torso" else 0.0))
-            body.position, body.angle = centers[name], angles[name]
-            body.velocity, body.angular_velocity = velocities[name], omegas[name]
-            end = (0.0, half) if axis == "v" else (half, 0.0)
-            shape = pymunk.Segment(body, (-end[0], -end[1]), end, radius)
-            shape.friction, shape.filter = friction, no_self_collision
-            space.add(body, shape)
-            self._bodies[name] = body
-            self._shapes.append(shape)
-        self._joints: list[tuple[pymunk.Body, pymunk.Body]] = []
-        for parent, child, _, (low, high) in JOINTS:
-            a, b = self._bodies[parent], self._bodies[child]
-            pivot = pymunk.PivotJoint(a, b, anchors[child])
-            limit = pymunk.RotaryLimitJoint(a, b, low, high)  # limits b.angle - a.angle
-            damper = pymunk.DampedRotarySpring(a, b, 0.0, 0.0, JOINT_DAMPING)
-            for constraint in (pivot, limit, damper):
-                constraint.collide_bodies = False
-            space.add(pivot, limit, damper)
-            self._joints.append((a, b))
-        self._space = space
-
-    def _qpos_qvel(self) -> tuple[np.ndarray, np.ndarray]:
-        """Generalised coordinates as Hopper-v5's qpos, qvel: [x, z, angle, thigh, leg, foot] and rates."""
-        torso = self._bodies["torso"]
-        qpos = [torso.position.x, torso.position.y, -torso.angle]
-        qvel = [torso.velocity.x, torso.velocity.y, -torso.angular_velocity]
-        for a, b in self._joints:
-            qpos.append(b.angle - a.angle)
-            qvel.append(b.angular_velocity - a.angular_velocity)
-        return np.array(qpos), np.array(qvel)
 
     def _obs(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         return np.concatenate([qpos[1:], np.clip(qvel, -VELOCITY_CLIP, VELOCITY_CLIP)]).astype(np.float32)
@@ -268,8 +154,8 @@ class HopperEnv(gym.Env):
         s = self.reset_noise_scale
         qpos = INIT_QPOS + self.np_random.uniform(low=-s, high=s, size=6)
         qvel = self.np_random.uniform(low=-s, high=s, size=6)
-        self._build(qpos, qvel)  # a fresh Space: restoring bodies into an old one is not deterministic
-        obs = self._obs(*self._qpos_qvel())
+        self._body = build(qpos, qvel)  # a fresh Space: restoring bodies into an old one is not deterministic
+        obs = self._obs(*coordinates(self._body))
         check_outcome(obs, 0.0, "Hopper")
         return obs, {"x_position": float(qpos[0])}
 
@@ -278,15 +164,15 @@ class HopperEnv(gym.Env):
         # Net torque on torso, thigh, leg, foot (LINKS order, a chain): hinge i gives +tau_i to its child
         # and -tau_i to its parent.
         tau = [self.gear * float(u) for u in a]
-        net = list(zip(self._bodies.values(), (-tau[0], tau[0] - tau[1], tau[1] - tau[2], tau[2])))
-        x_before = self._bodies["torso"].position.x
+        net = list(zip(self._body.bodies.values(), (-tau[0], tau[0] - tau[1], tau[1] - tau[2], tau[2])))
+        x_before = self._body.bodies["torso"].position.x
         lowest = math.inf
         for _ in range(FRAME_SKIP):
             for body, torque in net:
                 body.torque = torque  # pymunk zeroes torques after every step
-            self._space.step(DT_PHYSICS)
-            lowest = min(lowest, *[shape.cache_bb().bottom for shape in self._shapes])
-        qpos, qvel = self._qpos_qvel()
+            self._body.space.step(DT_PHYSICS)
+            lowest = min(lowest, *[shape.cache_bb().bottom for shape in self._body.shapes])
+        qpos, qvel = coordinates(self._body)
         healthy = self._healthy(qpos, qvel)
         x_velocity = (qpos[0] - x_before) / DT
         reward_forward = self.forward_reward_weight * x_velocity
@@ -311,12 +197,12 @@ class HopperEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
-        x = self._bodies["torso"].position.x
+        x = self._body.bodies["torso"].position.x
         canvas = render.Canvas(320, 240, center=(x, 1.0), scale=100.0, background=render.WHITE)
         canvas.fill_below(0.0, render.GREY)
         for tick in np.arange(math.floor(x - 2.0), x + 2.0, 0.5):  # ground markers show the motion
             canvas.capsule((tick, -0.03), (tick + 0.2, -0.03), 0.02, render.BLACK)
-        for shape in self._shapes:
+        for shape in self._body.shapes:
             body = shape.body
             p0, p1 = body.local_to_world(shape.a), body.local_to_world(shape.b)
             canvas.capsule(p0, p1, shape.radius, render.BROWN)

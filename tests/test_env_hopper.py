@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pymunk
 import pytest
-from dove_envs import hopper
+from dove_envs import hopper, hopper_body
 from gymnasium.utils import seeding
 
 ID = "dove_envs/Hopper-v0"
@@ -31,7 +31,7 @@ def rollout(env: hopper.HopperEnv, seed: int, steps: int) -> np.ndarray:
 def joint_gap(env: hopper.HopperEnv) -> float:
     return max(
         (c.a.local_to_world(c.anchor_a) - c.b.local_to_world(c.anchor_b)).length
-        for c in env._space.constraints
+        for c in env._body.space.constraints
         if isinstance(c, pymunk.PivotJoint)
     )
 
@@ -40,13 +40,14 @@ def test_masses_and_inertias_are_mujocos_capsules():
     # MuJoCo's hopper.xml with density 1000 gives these body masses.
     expected = {"torso": 3.66519143, "thigh": 4.05789051, "leg": 2.78135670, "foot": 5.31557477}
     env = hopper.HopperEnv()
-    for name, (_, half, radius, _, _) in hopper.LINKS.items():
-        mass, inertia = hopper.capsule_mass_inertia(half, radius)
+    for name, (_, half, radius, _, _) in hopper_body.LINKS.items():
+        mass, inertia = hopper_body.capsule_mass_inertia(half, radius)
         assert mass == pytest.approx(expected[name], rel=1e-8)
-        assert env._bodies[name].mass == mass
-        assert env._bodies[name].moment == pytest.approx(inertia + (name != "torso") * hopper.ARMATURE, **EXACT)
+        body = env._body.bodies[name]
+        assert body.mass == mass
+        assert body.moment == pytest.approx(inertia + (name != "torso") * hopper_body.ARMATURE, **EXACT)
     # A capsule of zero length is a sphere: I = 2/5 m r^2.
-    mass, inertia = hopper.capsule_mass_inertia(0.0, 0.1)
+    mass, inertia = hopper_body.capsule_mass_inertia(0.0, 0.1)
     assert inertia == pytest.approx(0.4 * mass * 0.01, **EXACT)
 
 
@@ -55,17 +56,17 @@ def test_reset_places_the_hopper_in_hopper_v5_coordinates():
     obs, info = env.reset(seed=0)
     assert np.array_equal(obs, np.array([1.25] + [0.0] * 10, dtype=np.float32)) and info["x_position"] == 0.0
     assert joint_gap(env) < 1e-12
-    foot = env._bodies["foot"]
-    ends = [foot.local_to_world(p) for p in (env._shapes[3].a, env._shapes[3].b)]
+    foot = env._body.bodies["foot"]
+    ends = [foot.local_to_world(p) for p in (env._body.shapes[3].a, env._body.shapes[3].b)]
     assert ends[0] == pytest.approx((-0.13, 0.1), **EXACT) and ends[1] == pytest.approx((0.26, 0.1), **EXACT)
     # With noise, the bodies realise exactly the qpos and qvel that Hopper-v5 would sample.
     env = hopper.HopperEnv()
     for seed in range(5):
         env.reset(seed=seed)
         rng, _ = seeding.np_random(seed)
-        qpos = hopper.INIT_QPOS + rng.uniform(-5e-3, 5e-3, size=6)
+        qpos = hopper_body.INIT_QPOS + rng.uniform(-5e-3, 5e-3, size=6)
         qvel = rng.uniform(-5e-3, 5e-3, size=6)
-        got_qpos, got_qvel = env._qpos_qvel()
+        got_qpos, got_qvel = hopper_body.coordinates(env._body)
         np.testing.assert_allclose(got_qpos, qpos, rtol=0, atol=1e-14)
         np.testing.assert_allclose(got_qvel, qvel, rtol=0, atol=1e-14)
         assert joint_gap(env) < 1e-12
@@ -110,9 +111,9 @@ def test_same_seed_gives_bit_identical_rollouts_and_reset_rebuilds():
     rollout(first, seed=4, steps=100)
     assert np.array_equal(a, rollout(first, seed=3, steps=500))  # after other episodes
     assert not np.array_equal(a, rollout(first, seed=4, steps=500))
-    space = first._space
+    space = first._body.space
     first.reset(seed=3)
-    assert first._space is not space  # a new Space on every reset
+    assert first._body.space is not space  # a new Space on every reset
 
 
 def test_standing_still_falls_over_without_exploding():
@@ -126,9 +127,9 @@ def test_standing_still_falls_over_without_exploding():
         healthy.append(info["healthy"])
     assert healthy[0] and not healthy[-1]
     assert min(heights) < 0.7  # it fell...
-    _, qvel = env._qpos_qvel()
+    _, qvel = hopper_body.coordinates(env._body)
     assert np.all(np.abs(qvel) < 0.1)  # ...and came to rest on the ground,
-    assert info["max_penetration"] < 1.5 * hopper.COLLISION_SLOP  # sunk in by no more than the slop
+    assert info["max_penetration"] < 1.5 * hopper_body.COLLISION_SLOP  # sunk in by no more than the slop
 
 
 def test_reward_terms_and_info():
@@ -155,7 +156,7 @@ def test_mbbl_reward_is_velocity_minus_height_and_control_costs_plus_one():
     a = np.array([2.0, -0.5, 0.25])  # a[0] clipped to 1
     for step in range(300):  # the still hopper falls: the height cost grows, the bonus stays
         obs, reward, terminated, _, info = env.step(a if step == 0 else np.zeros(3))
-        z = float(env.unwrapped._qpos_qvel()[0][1])
+        z = float(hopper_body.coordinates(env.unwrapped._body)[0][1])
         ctrl = 0.1 * (1.0 + 0.25 + 0.0625) if step == 0 else 0.0
         assert info["reward_height"] == pytest.approx(-3.0 * (z - 1.3) ** 2, rel=1e-12, abs=1e-15)
         assert info["reward_survive"] == 1.0 and info["reward_ctrl"] == pytest.approx(-ctrl, **EXACT)
@@ -176,7 +177,7 @@ def test_termination_is_optional_and_follows_the_healthy_rule():
         for _ in range(1000):
             steps += 1
             _, _, terminated, _, info = env.step(np.zeros(3))
-            qpos, qvel = env._qpos_qvel()
+            qpos, qvel = hopper_body.coordinates(env._body)
             expected = 0.7 < qpos[1] and -0.2 < qpos[2] < 0.2 and np.all(np.abs(np.r_[qpos[2:], qvel]) < 100)
             assert info["healthy"] == expected
             assert info["reward_survive"] == float(expected)

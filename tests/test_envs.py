@@ -9,7 +9,7 @@ import dove_envs
 import gymnasium as gym
 import numpy as np
 import pytest
-from dove_envs import hopper, sparse_mountain_car, sparse_pendulum
+from dove_envs import hopper, hopper_body, sparse_mountain_car, sparse_pendulum
 from gymnasium.utils.env_checker import check_env
 
 EPISODE_STEPS = {
@@ -245,12 +245,12 @@ def test_docstring_numbers_agree_with_the_code():
     assert np.all(hop.observation_space.high[5:] == 10.0) and "clipped to +-10" in doc
     assert "truncated after 1000 steps" in doc and hopper.EPISODE_STEPS == 1000
     assert "The default gear is 50" in doc and hop.gear == 50.0
-    assert "2 ms steps x 4" in doc and hopper.DT_PHYSICS == 0.002 and hopper.FRAME_SKIP == 4
-    assert "20 solver iterations" in doc and hopper.ITERATIONS == 20
+    assert "2 ms steps x 4" in doc and hopper_body.DT_PHYSICS == 0.002 and hopper_body.FRAME_SKIP == 4
+    assert "20 solver iterations" in doc and hopper_body.ITERATIONS == 20
     assert "(0.7, inf)" in doc and hop.healthy_z_range == (0.7, float("inf"))
     assert "(-0.2, 0.2)" in doc and hop.healthy_angle_range == (-0.2, 0.2)
     assert "(-100, 100)" in doc and hop.healthy_state_range == (-100.0, 100.0)
     assert "(default False)" in doc and hop.terminate_when_unhealthy is False
-    masses = [hopper.capsule_mass_inertia(half, r)[0] for _, half, r, _, _ in hopper.LINKS.values()]
+    masses = [hopper_body.capsule_mass_inertia(half, r)[0] for _, half, r, _, _ in hopper_body.LINKS.values()]
     assert "torso 3.665, thigh 4.058, leg 2.781, foot 5.316 kg" in doc
     np.testing.assert_allclose(masses, [3.665, 4.058, 2.781, 5.316], atol=6e-4)
