@@ -118,7 +118,10 @@ def check_resume(task: str, cfg: Config, run_dir: Path) -> int:
     cfg.K is below the episodes done (config.json's K must cover metrics.jsonl)."""
     path = Path(run_dir) / "checkpoint.npz"
     if not path.exists():
-        raise ValueError(f"--resume: no checkpoint in {run_dir} (expected {path}); run without --resume to start it")
+        start = ("it holds a run that did not finish its first episode (stopped, or diverged in it): pass "
+                 "--overwrite instead of --resume to start it again" if run_files(run_dir)
+                 else "run without --resume to start it")
+        raise ValueError(f"--resume: no checkpoint in {run_dir} (expected {path}); {start}")
     saved_task, saved, done = checkpoint_header(path)
     summary = read_summary(run_dir) or {}
     saved_task = saved_task or summary.get("task")  # older checkpoints do not hold their task
@@ -146,5 +149,7 @@ def check_run_dir(task: str, cfg: Config, run_dir: Path, *, resume: bool, overwr
     found = run_files(run_dir)
     if found and not overwrite:
         names = ", ".join(sorted({p.relative_to(run_dir).parts[0] for p in found}))
-        raise ValueError(f"{run_dir} already holds a run ({names}); pass --resume to continue it, --overwrite to "
-                         f"replace it (its files are removed first), or give another --out")
+        resume = ("pass --resume to continue it, " if (Path(run_dir) / "checkpoint.npz").exists()
+                  else "it has no checkpoint to resume (it finished no episode): pass ")
+        raise ValueError(f"{run_dir} already holds a run ({names}); {resume}--overwrite to replace it (its files "
+                         "are removed first), or give another --out")

@@ -75,6 +75,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     try:
         check_policy(args.task, args.policy)
+        TASKS[args.task].check_available()  # MuJoCo's envs need the mujoco extra
     except ValueError as error:
         parser.error(str(error))
     for seed in args.seeds:

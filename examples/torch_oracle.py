@@ -18,8 +18,7 @@ import sys
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-import torch
-from torch_dove import Net, squash_penalty, ucb_rollout
+from torch_dove import Net, squash_penalty, torch, ucb_rollout  # it exits with the install command without torch
 
 from dove_ref import oracle
 

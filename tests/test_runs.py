@@ -262,6 +262,25 @@ def test_resume_without_a_checkpoint_is_an_error_naming_the_directory(tmp_path, 
     assert not (tmp_path / "typo").exists()
 
 
+def test_a_run_that_diverged_in_its_first_episode_points_to_overwrite(tmp_path, capsys):
+    """It has files but no checkpoint: neither --resume nor a fresh start may send the user to the other."""
+    task = tiny_task()
+    with pytest.raises(SystemExit) as stop:
+        main(task, [*tiny_argv(tmp_path), "--divergence_factor", "1e-12"])
+    assert stop.value.code != 0 and not (tmp_path / "checkpoint.npz").exists()
+    capsys.readouterr()
+    for flags, message in ((["--resume"], "it holds a run that did not finish its first episode (stopped, or "
+                                          "diverged in it): pass --overwrite instead of --resume to start it again"),
+                           ([], "it has no checkpoint to resume (it finished no episode): pass --overwrite to "
+                                "replace it")):
+        with pytest.raises(SystemExit) as exit_info:
+            main(task, [*tiny_argv(tmp_path), "--divergence_factor", "1e-12", *flags])
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err
+    main(task, [*tiny_argv(tmp_path), "--overwrite"])
+    assert len(records(tmp_path)) == 1
+
+
 def test_a_checkpoint_that_cannot_be_read_is_an_error_naming_it(tmp_path, capsys):
     task = tiny_task()
     main(task, tiny_argv(tmp_path))
