@@ -20,8 +20,6 @@ import dataclasses
 import json
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +30,7 @@ from dove_ref.checkpoint import load_checkpoint, save_checkpoint
 from dove_ref.checks import DivergenceError
 from dove_ref.config import Config
 from dove_ref.flags import add_config_flags, positive_int
-from dove_ref.maps import Plane, plane_maps
+from dove_ref.maps import plane_maps
 from dove_ref.run_files import (
     check_run_dir,
     clear_run,
@@ -42,8 +40,9 @@ from dove_ref.run_files import (
     run_metric,
     write_json,
 )
+from dove_ref.tasks import Task
 
-__all__ = ["VARIANTS", "Task", "build_parser", "check_variants", "config_from_args", "keep_freed_memory", "main", "run",
+__all__ = ["VARIANTS", "build_parser", "check_variants", "config_from_args", "keep_freed_memory", "main", "run",
            "run_metric"]
 
 VARIANTS: dict[str, dict[str, object]] = {
@@ -53,46 +52,6 @@ VARIANTS: dict[str, dict[str, object]] = {
 }
 """The paper's comparisons: DOVE; DVE, the same ensemble with a greedy value (beta = 0, Figure 2); and
 a single particle with a greedy value (Appendix C)."""
-
-
-@dataclass(frozen=True)
-class Task:
-    """An environment and the Config defaults we chose for it."""
-
-    name: str
-    env_id: str
-    config: Config
-    env_kwargs: tuple[tuple[str, object], ...] = ()
-    plane: Plane | None = None
-    """A 2-d state plane for the Figure 1 maps, or None."""
-    info_keys: tuple[str, ...] = ()
-    """Numeric `info` entries whose episode mean goes into each record (as mean_<key>)."""
-    project_states: Callable[[np.ndarray], np.ndarray] | None = None
-    """Maps initial conditions onto valid observations (DOVE's `project_states`), or None."""
-    goal: bool = True
-    """Whether the env has a goal region (info["in_goal"]): only then do a run's closing line and the sweep's
-    lines and tables give the episode in which the reward was first found (and a run's, the goal steps)."""
-
-    def make_env(self):
-        import dove_envs  # noqa: F401  (registers the dove_envs/* ids)
-        import gymnasium
-
-        return gymnasium.make(self.env_id, **dict(self.env_kwargs))
-
-    def check_available(self) -> None:
-        """ValueError if the env cannot be made here for want of a package (MuJoCo's: the `mujoco` extra).
-        It imports the env's module, which is where gymnasium checks its packages, without making the env."""
-        import dove_envs  # noqa: F401  (registers the dove_envs/* ids)
-        import gymnasium
-        from gymnasium.envs import registration
-
-        entry_point = gymnasium.spec(self.env_id).entry_point
-        try:
-            if isinstance(entry_point, str):
-                registration.load_env_creator(entry_point)
-        except gymnasium.error.DependencyNotInstalled as err:
-            raise ValueError(f"{self.env_id} needs a package that is not installed: {err}. For MuJoCo's envs: "
-                             'pip install -e ".[mujoco]"') from err
 
 
 def build_parser(task: Task) -> argparse.ArgumentParser:

@@ -39,8 +39,8 @@ from dove_ref.run_files import (
     sweep_run_dir,
     write_json,
 )
-from dove_ref.runs import VARIANTS, Task, check_variants, keep_freed_memory, outcome, run, variant_config
-from dove_ref.tasks import TASKS
+from dove_ref.runs import VARIANTS, check_variants, keep_freed_memory, outcome, run, variant_config
+from dove_ref.tasks import TASKS, Task
 
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 

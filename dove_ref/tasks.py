@@ -1,5 +1,5 @@
-"""The tasks of the paper, each an env id and the Config defaults we chose for it (Appendix A is not
-public: every value here is ours, and was picked on the task named).
+"""The tasks of the paper, each a `Task`: an env id and the Config defaults we chose for it (Appendix A is
+not public: every value here is ours, and was picked on the task named).
 
     sparse_pendulum      dove_envs/SparsePendulum-v0      section 7.1, Figure 1
     sparse_mountain_car  dove_envs/SparseMountainCar-v0   Appendix B
@@ -11,13 +11,49 @@ public: every value here is ours, and was picked on the task named).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
 
+import gymnasium
 import numpy as np
-from dove_envs import hopper, sparse_mountain_car, sparse_pendulum
+from dove_envs import hopper, sparse_mountain_car, sparse_pendulum  # importing dove_envs registers its ids
+from gymnasium.envs import registration
 
 from dove_ref.config import Config
 from dove_ref.maps import Plane
-from dove_ref.runs import Task
+
+
+@dataclass(frozen=True)
+class Task:
+    """An environment and the Config defaults we chose for it."""
+
+    name: str
+    env_id: str
+    config: Config
+    env_kwargs: tuple[tuple[str, object], ...] = ()
+    plane: Plane | None = None
+    """A 2-d state plane for the Figure 1 maps, or None."""
+    info_keys: tuple[str, ...] = ()
+    """Numeric `info` entries whose episode mean goes into each record (as mean_<key>)."""
+    project_states: Callable[[np.ndarray], np.ndarray] | None = None
+    """Maps initial conditions onto valid observations (DOVE's `project_states`), or None."""
+    goal: bool = True
+    """Whether the env has a goal region (info["in_goal"]): only then do a run's closing line and the sweep's
+    lines and tables give the episode in which the reward was first found (and a run's, the goal steps)."""
+
+    def make_env(self) -> gymnasium.Env:
+        return gymnasium.make(self.env_id, **dict(self.env_kwargs))
+
+    def check_available(self) -> None:
+        """ValueError if the env cannot be made here for want of a package (MuJoCo's: the `mujoco` extra).
+        It imports the env's module, which is where gymnasium checks its packages, without making the env."""
+        entry_point = gymnasium.spec(self.env_id).entry_point
+        try:
+            if isinstance(entry_point, str):
+                registration.load_env_creator(entry_point)
+        except gymnasium.error.DependencyNotInstalled as err:
+            raise ValueError(f"{self.env_id} needs a package that is not installed: {err}. For MuJoCo's envs: "
+                             'pip install -e ".[mujoco]"') from err
 
 
 def pendulum_obs(th: np.ndarray, thdot: np.ndarray) -> np.ndarray:

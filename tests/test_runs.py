@@ -15,9 +15,9 @@ from dove_ref import Config
 from dove_ref.checkpoint import load_checkpoint
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
-from dove_ref.runs import Task, keep_freed_memory, main, run
+from dove_ref.runs import keep_freed_memory, main, run
 from dove_ref.sweep import sweep
-from dove_ref.tasks import TASKS
+from dove_ref.tasks import TASKS, Task
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {"B": 2, "model_steps": 3, "batch_size": 8, "model_batch_size": 32, "model_hidden": (8,),
