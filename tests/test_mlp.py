@@ -110,6 +110,29 @@ def test_forward_matches_the_documented_formula(seed, d_in, d_out, hidden):
     np.testing.assert_allclose(mlp.forward(params, x)[0], expected, rtol=1e-12, atol=1e-14)
 
 
+FORMULAS = {  # each activation and its derivative, written out otherwise than in activations.py
+    "tanh": (np.tanh, lambda z: 1.0 / np.cosh(z) ** 2),
+    "swish": (lambda z: z / (1.0 + np.exp(-z)),
+              lambda z: (1.0 + np.exp(-z) + z * np.exp(-z)) / (1.0 + np.exp(-z)) ** 2),
+    "softplus": (lambda z: np.log1p(np.exp(z)), lambda z: 1.0 / (1.0 + np.exp(-z))),
+    "relu": (lambda z: np.where(z > 0.0, z, 0.0), lambda z: np.where(z > 0.0, 1.0, 0.0)),  # relu'(0) = 0, as PyTorch
+    "identity": (lambda z: z, np.ones_like),
+}
+
+
+def test_every_activation_and_derivative_matches_its_formula():
+    """A consistent change of f and f' (a leaky relu, softplus - log 2) passes every finite-difference test; this
+    holds each to its formula, the kinks included: relu'(0) = 0."""
+    assert sorted(FORMULAS) == HIDDEN_ACTIVATIONS
+    z = np.concatenate([np.linspace(-20.0, 20.0, 401), [0.0, -0.0, 1e-300, -1e-300]])
+    for name, (f, df) in FORMULAS.items():
+        act = mlp.ACTIVATIONS[name]
+        y = act.f(z.copy())
+        np.testing.assert_allclose(y, f(z), rtol=1e-13, atol=1e-300, err_msg=name)
+        # atol: 1 - y y, tanh's derivative from its output, is 0 where y rounds to +-1 (|z| > 19)
+        np.testing.assert_allclose(act.df(z.copy(), y), df(z), rtol=1e-12, atol=4e-16, err_msg=name)
+
+
 @given(seed=seeds, d_in=dims, d_out=dims, hidden=hidden_sizes, M=st.integers(1, 5), B=st.integers(1, 6))
 def test_ensemble_member_equals_single_network(seed, d_in, d_out, hidden, M, B):
     """Member i of a stacked ensemble is the single network with weights W[i], b[i, 0] (no mixing)."""
