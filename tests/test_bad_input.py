@@ -267,7 +267,7 @@ def test_env_functions_and_arguments_reject_what_would_give_a_wrong_number(call,
         call()
 
 
-@pytest.mark.filterwarnings("ignore:overflow encountered")
+@pytest.mark.filterwarnings("ignore:overflow encountered", "ignore:invalid value encountered")  # the NaN to stop at
 @pytest.mark.parametrize(("make", "reset_only"), [
     (lambda: hopper.HopperEnv(gear=1e300), False),
     (lambda: hopper.HopperEnv(reset_noise_scale=1e300), True),
