@@ -62,10 +62,10 @@ def _check_state(state: dict[str, np.ndarray], fresh: dict[str, np.ndarray]) -> 
         if key not in state:
             raise ValueError(f"checkpoint: no array {key!r}; expected every array that agent_state writes")
         got = state[key]
-        rows = key.startswith("memory/")
-        shape_ok = got.shape[1:] == want.shape[1:] if rows else got.shape == want.shape
+        any_rows = key.startswith("memory/")
+        shape_ok = got.shape[1:] == want.shape[1:] if any_rows else got.shape == want.shape
         if got.dtype.kind != want.dtype.kind or got.ndim != want.ndim or not shape_ok:
-            expected = f"(rows, {', '.join(map(str, want.shape[1:]))})" if rows else str(want.shape)
+            expected = f"(rows, {', '.join(map(str, want.shape[1:]))})" if any_rows else str(want.shape)
             raise ValueError(f"checkpoint: {key!r} is {got.dtype} {got.shape}; expected {want.dtype} {expected}")
         if got.dtype.kind == "f" and not np.isfinite(got).all():
             raise ValueError(f"checkpoint: {key!r} holds NaN or inf; expected finite numbers")
@@ -81,7 +81,7 @@ def restore_agent(
     """A DOVE agent whose every array and RNG stream equals the one `agent_state` saved.
 
     ValueError if `state` is not such a state for these spaces: another version, a missing array, or one
-    of another shape or kind. `project_states` is not saved (a function): pass the one the agent was
+    of another shape or kind or with NaN/inf. `project_states` is not saved (a function): pass the one the agent was
     built with."""
     version = int(state["checkpoint_version"]) if "checkpoint_version" in state else None
     if version != CHECKPOINT_VERSION:
@@ -131,7 +131,8 @@ def _read(path: str | Path) -> dict[str, np.ndarray]:
     try:
         return load_npz(path)  # every member, so that a corrupt one is found here, not in the middle of a run
     except (OSError, ValueError) as err:
-        raise ValueError(f"{path}: cannot be read as a checkpoint ({err}); "
+        detail = str(err).removeprefix(f"{path}: ")  # load_npz's messages name the file too
+        raise ValueError(f"{path}: cannot be read as a checkpoint ({detail}); "
                          "expected a checkpoint.npz that save_checkpoint wrote") from err
 
 

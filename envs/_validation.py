@@ -23,11 +23,12 @@ def _real_array(x: Any) -> np.ndarray:
 def check_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarray:
     """Return `action` as a new float32 array of `shape`, or raise ValueError.
 
-    Anything with exactly `prod(shape)` numeric elements is accepted (a Python float or a 0-d array
-    for a one-dimensional action space, a list, an array of another dtype or shape); NaN and inf are
-    rejected. Finite values are rounded to float32, the dtype of every action space here, so the env
-    sees exactly what the original Gymnasium env sees when given an `action_space.sample()`; values
-    beyond float32's range are first clipped to it (each env clips to its own bounds afterwards).
+    Anything with exactly `prod(shape)` real numbers is accepted (a Python float or a 0-d array for a
+    one-dimensional action space, a list, an array of another dtype or shape); strings, bools and complex
+    numbers, which NumPy would turn into numbers, are rejected, and so are NaN and inf. Finite values are
+    rounded to float32, the dtype of every action space here, so the env sees exactly what the original
+    Gymnasium env sees when given an `action_space.sample()`; values beyond float32's range are first
+    clipped to it (each env clips to its own bounds afterwards).
     """
     try:
         arr = _real_array(action)
