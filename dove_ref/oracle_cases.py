@@ -214,25 +214,12 @@ def _check_net(params: Params, net: str, d_in: int | None, d_out: int | None, me
 
 # --- making cases --------------------------------------------------------------------------------------
 def random_case(
-    seed: int,
-    *,
-    n: int = 3,
-    m: int = 2,
-    M: int = 3,
-    B: int = 4,
-    T: int = 3,
-    hidden: tuple[int, ...] = (8,),
-    activation: str = "tanh",
-    batch: int = 5,
-    policy_hidden: tuple[int, ...] | None = None,
-    model_hidden: tuple[int, ...] | None = None,
-    value_hidden: tuple[int, ...] | None = None,
-    policy_activation: str | None = None,
-    model_activation: str | None = None,
-    value_activation: str | None = None,
-    gamma: float | None = None,
-    beta: float | None = None,
-    eps_sigma: float | None = None,
+    seed: int, *, n: int = 3, m: int = 2, M: int = 3, B: int = 4, T: int = 3, hidden: tuple[int, ...] = (8,),
+    activation: str = "tanh", batch: int = 5,
+    policy_hidden: tuple[int, ...] | None = None, model_hidden: tuple[int, ...] | None = None,
+    value_hidden: tuple[int, ...] | None = None, policy_activation: str | None = None,
+    model_activation: str | None = None, value_activation: str | None = None,
+    gamma: float | None = None, beta: float | None = None, eps_sigma: float | None = None,
     squash_penalty: float | None = None,
 ) -> Case:
     """A reproducible random case: n state dims, m action dims, M members, B initial states, horizon T.
