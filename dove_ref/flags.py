@@ -23,17 +23,23 @@ from dove_ref.mlp import ACTIVATIONS
 _DEFAULTS = Config()  # the type of a field's value, whatever a task's default is
 
 
+def _digits(text: str) -> int | None:
+    # the integer that `text` spells in ASCII digits, else None ('²' and '٣' are digits to str.isdigit)
+    text = text.strip()
+    return int(text) if text.isascii() and text.isdigit() else None
+
+
 def parse_widths(text: str) -> tuple[int, ...]:
     """Hidden widths: '128,128' -> (128, 128), '' -> () (no hidden layers)."""
     if not text.strip():
         return ()
-    parts = [part.strip() for part in text.split(",")]
-    if not all(part.isascii() and part.isdigit() for part in parts):  # '128,,64' is a typo, not (128, 64)
+    widths = [_digits(part) for part in text.split(",")]
+    if None in widths:  # '128,,64' is a typo, not (128, 64)
         raise argparse.ArgumentTypeError(
             f"expected hidden widths as comma-separated integers such as 128,128 ('' for none), got {text!r}")
-    if any(int(part) < 1 for part in parts):
+    if any(width < 1 for width in widths):
         raise argparse.ArgumentTypeError(f"expected hidden widths >= 1 such as 128,128, got {text!r}")
-    return tuple(int(part) for part in parts)
+    return tuple(widths)
 
 
 def parse_bool(text: str) -> bool:
@@ -65,12 +71,6 @@ def parse_float(text: str) -> float:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-
-
-def _digits(text: str) -> int | None:
-    # the integer that `text` spells in ASCII digits, else None ('²' and '٣' are digits to str.isdigit)
-    text = text.strip()
-    return int(text) if text.isascii() and text.isdigit() else None
 
 
 def positive_int(text: str) -> int:
