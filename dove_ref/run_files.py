@@ -149,7 +149,7 @@ def check_run_dir(task: str, cfg: Config, run_dir: Path, *, resume: bool, overwr
     found = run_files(run_dir)
     if found and not overwrite:
         names = ", ".join(sorted({p.relative_to(run_dir).parts[0] for p in found}))
-        resume = ("pass --resume to continue it, " if (Path(run_dir) / "checkpoint.npz").exists()
+        resume = ("pass --resume to continue it, " if Path(run_dir) / "checkpoint.npz" in found
                   else "it has no checkpoint to resume (it finished no episode): pass ")
         raise ValueError(f"{run_dir} already holds a run ({names}); {resume}--overwrite to replace it (its files "
                          "are removed first), or give another --out")

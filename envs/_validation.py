@@ -14,10 +14,10 @@ _F32_MAX = float(np.finfo(np.float32).max)
 def _real_array(x: Any) -> np.ndarray:
     """`x` as float64; TypeError for strings, bools and complex numbers, which NumPy would convert (parse,
     count as 0/1, drop the imaginary part) into a number that the caller did not give."""
-    kind = np.asarray(x).dtype.kind
-    if kind not in "iufO":
-        raise TypeError(f"dtype kind {kind!r} (strings, bools, complex) is not a real number")
-    return np.asarray(x, dtype=np.float64)
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "iufO":
+        raise TypeError(f"dtype kind {arr.dtype.kind!r} (strings, bools, complex) is not a real number")
+    return arr.astype(np.float64, copy=False)
 
 
 def check_action(action: Any, shape: tuple[int, ...], env_name: str) -> np.ndarray:
