@@ -189,6 +189,8 @@ GOLDEN_CASES: dict[str, dict] = {
     "mixed_M2_T2": {"seed": 103, "n": 2, "m": 2, "M": 2, "B": 2, "T": 2, "hidden": (3, 4),
                     "activation": "softplus", "policy_activation": "tanh", "model_activation": "swish",
                     "value_hidden": (3,), "batch": 3},
+    "relu_M4_T4": {"seed": 104, "n": 3, "m": 2, "M": 4, "B": 3, "T": 4, "hidden": (4, 3), "activation": "relu",
+                   "value_activation": "identity", "batch": 3},
 }
 """The committed golden cases, tests/golden/{name}.npz: random_case(**kwargs), evaluated and exported."""
 
