@@ -190,6 +190,25 @@ def test_train_rejects_an_env_whose_spaces_differ_from_the_agents():
     assert agent.episode == 0 and len(agent.memory) == 0
 
 
+class StopsAtStep3(Drift):
+    """Drift that terminates on its third step."""
+
+    def reset(self, *, seed=None, options=None):
+        self.t = 0
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        self.t += 1
+        obs, reward, _, truncated, info = super().step(action)
+        return obs, reward, self.t == 3, truncated, info
+
+
+def test_an_episode_ends_where_the_env_truncates_or_terminates_it_before_config_n():
+    for env, steps in ((gym.wrappers.TimeLimit(Drift(), max_episode_steps=5), 5), (StopsAtStep3(), 3)):
+        agent = DOVE(env.observation_space, env.action_space, TINY)  # TINY.N = 25
+        assert agent.collect(env)["steps"] == steps == len(agent.memory)
+
+
 def test_an_env_without_an_episode_limit_needs_config_n():
     env = Drift()
     agent = DOVE(env.observation_space, env.action_space, TINY)
@@ -279,19 +298,19 @@ def test_the_record_shows_how_many_initial_conditions_sit_on_the_observation_box
 
 def test_the_config_caps_the_perturbation_and_leaves_a_share_of_each_batch_unperturbed():
     """Config.perturb_cap in units of the observation scale (Drift's Box: half-range 10), and
-    Config.unperturbed_fraction of batch_size = 8 rows (rounded: 0.3 -> 2)."""
+    Config.unperturbed_fraction of batch_size = 8 rows, rounded to the nearest (0.35: 2.8 -> 3 rows)."""
     env = Drift()
     rng = np.random.default_rng(0)
     states = rng.uniform(-5.0, 5.0, (50, 2))
-    cfg = dataclasses.replace(TINY, perturb_scale=100.0, perturb_cap=1e-3, unperturbed_fraction=0.3)
+    cfg = dataclasses.replace(TINY, perturb_scale=100.0, perturb_cap=1e-3, unperturbed_fraction=0.35)
     agent = DOVE(env.observation_space, env.action_space, cfg)
     agent.memory = agent.memory.add(states, rng.uniform(-1, 1, (50, 1)), states, np.zeros(50))
     s0 = agent.initial_states()
     distance = np.abs(s0[:, None, :] - states[None]).max(axis=2)  # (8, 50): to every memory state
     nearest = distance.min(axis=1)
-    assert np.all(nearest[:2] == 0.0) and np.all(nearest[2:] > 0.0)
-    offsets = s0[2:] - states[distance[2:].argmin(axis=1)]
-    assert 3e-3 < offsets.std() < 3e-2  # std 1e-3 x the observation scale 10 (12 draws: 6.4e-3), not 1e-3
+    assert np.all(nearest[:3] == 0.0) and np.all(nearest[3:] > 0.0)
+    offsets = s0[3:] - states[distance[3:].argmin(axis=1)]
+    assert 3e-3 < offsets.std() < 3e-2  # std 1e-3 x the observation scale 10, not 1e-3
 
 
 def test_a_projection_of_the_wrong_shape_is_rejected():
@@ -321,6 +340,49 @@ def test_a_finite_but_runaway_objective_stops_the_run_naming_its_bound():
                        r"episode 1 exceeds \S+ = divergence_factor 1e-12 x .*; stopping the run$"):
         agent.train(env, episodes=1)
     assert agent.episode == 0
+
+
+def test_the_divergence_bound_is_the_configs_to_one_percent_either_side(monkeypatch):
+    """Config.divergence_factor's bound, factor * max(|r| in memory, reward_std_floor) / (1 - gamma): a
+    policy step's J at 0.99 of it, of either sign, goes on; at 1.01 of it the run stops."""
+    agent, _ = ready_agent()
+    cfg = agent.config
+    bound = cfg.divergence_factor * max(float(np.abs(agent.memory.r).max()), cfg.reward_std_floor) / (1 - cfg.gamma)
+
+    def step_giving(J: float):
+        def step(policy, value, model, policy_opt, value_opt, *args, **kwargs):
+            return (policy, value, policy_opt, value_opt), np.array([J, 0.0, 0.0])
+        return step
+
+    for J in (0.99 * bound, -0.99 * bound):
+        monkeypatch.setattr(agent_module, "policy_value_step", step_giving(J))
+        assert agent.improve()["J"] == pytest.approx(J, rel=1e-15)  # the mean of B equal steps' J
+    for J in (1.01 * bound, -1.01 * bound):
+        monkeypatch.setattr(agent_module, "policy_value_step", step_giving(J))
+        with pytest.raises(DivergenceError, match=r"^policy objective J \(eq. 6\)"):
+            agent.improve()
+
+
+def test_the_value_loop_gain_record_discounts_by_gamma_to_the_t(monkeypatch):
+    """The record's value_loop_gain is value.value_loop_gain with discount gamma^T, the factor of V(s_T)
+    in eq. (3), and the Config's beta."""
+    calls, gain = [], agent_module.value_loop_gain
+
+    def spy(v0, v_T, discount, beta):
+        calls.append((discount, beta))
+        return gain(v0, v_T, discount, beta)
+
+    monkeypatch.setattr(agent_module, "value_loop_gain", spy)
+    agent, _ = ready_agent(dataclasses.replace(TINY, T=4, gamma=0.9, beta=0.7))
+    agent.improve()
+    assert calls == [(0.9**4, 0.7)]
+
+
+def test_train_model_returns_the_mean_loss_of_the_last_tenth_of_the_steps(monkeypatch):
+    agent, _ = ready_agent()
+    for losses, expected in ((np.arange(100.0), 94.5), (np.arange(5.0), 4.0)):  # under 10 steps: the last
+        monkeypatch.setattr(agent_module, "fit_model", lambda model, opt, *a, losses=losses, **k: (model, opt, losses))
+        assert agent.train_model() == expected
 
 
 def test_the_policy_step_is_adam_ascent_on_j_minus_the_squash_penalty():

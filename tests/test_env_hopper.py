@@ -191,6 +191,28 @@ def test_termination_is_optional_and_follows_the_healthy_rule():
     assert any(env.step(np.zeros(3))[2] for _ in range(1000))
 
 
+def test_each_healthy_range_bounds_its_own_coordinates():
+    """healthy_z_range bounds z, healthy_angle_range the torso's angle, healthy_state_range every angle
+    (the torso's too) and every velocity; each check applies with the others wide open."""
+    wide = {"healthy_z_range": (-10.0, 10.0), "healthy_angle_range": (-10.0, 10.0),
+            "healthy_state_range": (-10.0, 10.0)}
+    assert hopper.HopperEnv(**wide)._healthy(hopper_body.INIT_QPOS, np.zeros(6))
+    cases = [  # (range, its bounds, qpos or qvel, index, a value outside, a value inside)
+        ("healthy_z_range", (0.7, 10.0), "qpos", 1, 0.5, 1.25),
+        ("healthy_angle_range", (-0.3, 0.3), "qpos", 2, 0.5, 0.1),
+        ("healthy_state_range", (-0.3, 0.3), "qpos", 2, 0.5, 0.1),  # the torso's angle
+        ("healthy_state_range", (-0.3, 0.3), "qpos", 4, 0.5, 0.1),  # the leg joint's angle
+        ("healthy_state_range", (-0.3, 0.3), "qvel", 2, 0.5, 0.1),
+        ("healthy_state_range", (-0.3, 0.3), "qvel", 5, -0.5, -0.1),
+    ]
+    for name, bounds, which, index, outside, inside in cases:
+        env = hopper.HopperEnv(**{**wide, name: bounds})
+        for value, healthy in ((outside, False), (inside, True)):
+            state = {"qpos": hopper_body.INIT_QPOS.copy(), "qvel": np.zeros(6)}
+            state[which][index] = value
+            assert env._healthy(state["qpos"], state["qvel"]) == healthy, (name, which, index, value)
+
+
 def test_gear_scales_the_torque():
     weak, strong = hopper.HopperEnv(gear=10.0, reset_noise_scale=0.0), hopper.HopperEnv(reset_noise_scale=0.0)
     weak.reset(seed=0)

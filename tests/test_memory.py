@@ -155,15 +155,14 @@ def test_initial_states_from_an_empty_memory_is_a_clear_error():
 
 @given(seed=seeds, size=st.integers(1, 20), steps=st.integers(1, 10), batch=st.integers(1, 25))
 def test_minibatch_indices_are_consecutive_permutations(seed, size, steps, batch):
+    """Each epoch is the next permutation of the stream, not one order repeated every epoch."""
     idx = ensemble.minibatch_indices(np.random.default_rng(seed), size, steps, batch)
     assert idx.shape == (steps, batch) and idx.dtype.kind == "i"
     flat = idx.ravel()
+    stream = np.random.default_rng(seed)
     for start in range(0, flat.size, size):
         epoch = flat[start : start + size]
-        if epoch.size == size:
-            np.testing.assert_array_equal(np.sort(epoch), np.arange(size))
-        else:  # the last, partial epoch: distinct indices
-            assert np.unique(epoch).size == epoch.size and epoch.min() >= 0 and epoch.max() < size
+        np.testing.assert_array_equal(epoch, stream.permutation(size)[: epoch.size])  # the last may be partial
 
 
 def test_two_streams_give_different_orders():

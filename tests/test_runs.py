@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from dove_ref import Config
-from dove_ref.checkpoint import load_checkpoint
+from dove_ref.checkpoint import agent_state, load_checkpoint
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
 from dove_ref.runs import keep_freed_memory, main, run
@@ -46,10 +46,23 @@ def test_a_resumed_run_equals_the_uninterrupted_run_bit_for_bit(tmp_path):
     env = task.make_env()
     a = load_checkpoint(tmp_path / "straight" / "checkpoint.npz", env.observation_space, env.action_space)
     b = load_checkpoint(tmp_path / "stopped" / "checkpoint.npz", env.observation_space, env.action_space)
-    for net in ("policy", "value", "model"):
-        for key, value in getattr(a, net).items():
-            assert np.array_equal(value, getattr(b, net)[key]), (net, key)
-    assert np.array_equal(a.memory.s, b.memory.s) and a.episode == b.episode == 3
+    # every array: networks, Adam states, memory, the RNG streams (the reset seeds' among them, which this
+    # env's fixed start ignores) and the episode counter
+    a_state, b_state = agent_state(a), agent_state(b)
+    assert list(a_state) == list(b_state)
+    assert [k for k in a_state if not np.array_equal(a_state[k], b_state[k])] == []
+    assert a.episode == b.episode == 3
+    assert rng_states(a) == rng_states(b)  # and every stream the agent holds, checkpointed or not
+
+
+def rng_states(agent) -> dict[str, dict]:
+    """The state of every np.random.Generator among the agent's attributes (lists of them included)."""
+    states = {}
+    for name, value in vars(agent).items():
+        for i, rng in enumerate(value if isinstance(value, list) else [value]):
+            if isinstance(rng, np.random.Generator):
+                states[f"{name}[{i}]"] = rng.bit_generator.state
+    return states
 
 
 def test_resume_refuses_different_flags_naming_each_with_both_values(tmp_path):
@@ -351,6 +364,20 @@ def test_resume_leaves_out_a_metrics_line_cut_off_and_names_a_bad_one(tmp_path, 
     metrics.write_text("not json\n" + metrics.read_text())
     with pytest.raises(ValueError, match=r"metrics.jsonl, line 1: expected one JSON record per line"):
         read_records(tmp_path)
+
+
+def test_resume_runs_again_an_episode_whose_line_was_written_but_not_checkpointed(tmp_path):
+    """A run stopped between appending an episode's line and writing its checkpoint: the resumed run drops
+    that line, runs the episode again and equals the uninterrupted run."""
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=2), tmp_path / "straight", quiet=True)
+    run(task, dataclasses.replace(task.config, K=1), tmp_path / "stopped", quiet=True)
+    straight_lines = (tmp_path / "straight" / "metrics.jsonl").read_text().splitlines(keepends=True)
+    with (tmp_path / "stopped" / "metrics.jsonl").open("a") as f:
+        f.write(straight_lines[1])  # episode 2's whole line; the checkpoint still holds episode 1
+    run(task, dataclasses.replace(task.config, K=2), tmp_path / "stopped", resume=True, quiet=True)
+    assert [r["episode"] for r in records(tmp_path / "stopped")] == [1, 2]
+    assert without_time(records(tmp_path / "stopped")) == without_time(records(tmp_path / "straight"))
 
 
 def test_an_env_whose_package_is_missing_and_a_variant_contradicted_are_argparse_errors(tmp_path, monkeypatch,
