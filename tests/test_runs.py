@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dove_ref import Config
-from dove_ref.checkpoint import agent_state, load_checkpoint
+from dove_ref import DOVE, Config
+from dove_ref.checkpoint import agent_state, load_checkpoint, save_checkpoint
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
 from dove_ref.runs import keep_freed_memory, main, run
@@ -52,7 +52,6 @@ def test_a_resumed_run_equals_the_uninterrupted_run_bit_for_bit(tmp_path):
     assert list(a_state) == list(b_state)
     assert [k for k in a_state if not np.array_equal(a_state[k], b_state[k])] == []
     assert a.episode == b.episode == 3
-    assert rng_states(a) == rng_states(b)  # and every stream the agent holds, checkpointed or not
 
 
 def rng_states(agent) -> dict[str, dict]:
@@ -63,6 +62,19 @@ def rng_states(agent) -> dict[str, dict]:
             if isinstance(rng, np.random.Generator):
                 states[f"{name}[{i}]"] = rng.bit_generator.state
     return states
+
+
+def test_a_checkpoint_restores_every_rng_stream_the_agent_holds(tmp_path):
+    """Every Generator of the agent comes back in the state it had, checkpointed or not: a stream left out
+    would not show in a resumed run on this env, whose start ignores the reset seed."""
+    task = tiny_task()
+    env = task.make_env()
+    agent = DOVE(env.observation_space, env.action_space, task.config)
+    agent.train(env, episodes=1)
+    save_checkpoint(agent, tmp_path / "checkpoint.npz", task=task.name)
+    restored = load_checkpoint(tmp_path / "checkpoint.npz", env.observation_space, env.action_space)
+    assert rng_states(restored) == rng_states(agent)
+    assert rng_states(restored) != rng_states(DOVE(env.observation_space, env.action_space, task.config))
 
 
 def test_resume_refuses_different_flags_naming_each_with_both_values(tmp_path):
