@@ -40,8 +40,9 @@ def read_config(run_dir: Path) -> Config | None:
 
 def read_records(run_dir: Path) -> list[dict]:
     """The records of run_dir/metrics.jsonl (none if it does not exist). A last line without its newline
-    is left out: a run stopped while appending it had not checkpointed that episode. ValueError if any
-    other line is not a JSON record."""
+    is read if it is a whole JSON record (a file written by other means) and left out if it is cut off: a
+    run stopped while appending it had not checkpointed that episode. ValueError if any other line is not
+    a JSON record."""
     path = Path(run_dir) / "metrics.jsonl"
     if not path.exists():
         return []

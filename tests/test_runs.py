@@ -15,7 +15,7 @@ from dove_ref import DOVE, Config
 from dove_ref.checkpoint import agent_state, load_checkpoint, save_checkpoint
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
-from dove_ref.runs import keep_freed_memory, main, run
+from dove_ref.runs import VARIANTS, default_run_dir, keep_freed_memory, main, outcome, run, variant_config
 from dove_ref.sweep import sweep
 from dove_ref.tasks import TASKS, Task
 
@@ -41,8 +41,12 @@ def test_a_resumed_run_equals_the_uninterrupted_run_bit_for_bit(tmp_path):
     task = tiny_task()
     run(task, task.config, tmp_path / "straight", quiet=True)
     run(task, dataclasses.replace(task.config, K=1), tmp_path / "stopped", quiet=True)
+    untrained = (tmp_path / "stopped" / "maps" / "ep000.npz").read_bytes()
     run(task, task.config, tmp_path / "stopped", resume=True, quiet=True)
     assert without_time(records(tmp_path / "straight")) == without_time(records(tmp_path / "stopped"))
+    # the map before any training is not redrawn from the resumed agent
+    assert (tmp_path / "stopped" / "maps" / "ep000.npz").read_bytes() == untrained
+    assert (tmp_path / "straight" / "maps" / "ep000.npz").read_bytes() == untrained
     env = task.make_env()
     a = load_checkpoint(tmp_path / "straight" / "checkpoint.npz", env.observation_space, env.action_space)
     b = load_checkpoint(tmp_path / "stopped" / "checkpoint.npz", env.observation_space, env.action_space)
@@ -84,6 +88,8 @@ def test_resume_refuses_different_flags_naming_each_with_both_values(tmp_path):
     with pytest.raises(ValueError, match="--resume") as err:
         run(task, other, tmp_path, resume=True, quiet=True)
     assert "B: 2 in the run, 3 given; beta: 2.0 in the run, 1.0 given" in str(err.value)
+    with pytest.raises(ValueError, match=r"--resume: .*: seed: 0 in the run, 7 given$"):
+        run(task, dataclasses.replace(task.config, seed=7), tmp_path, resume=True, quiet=True)
 
 
 def test_run_directory_holds_the_documented_files(tmp_path):
@@ -201,7 +207,7 @@ def test_a_boolean_config_flag_reads_true_and_false_and_rejects_anything_else(ca
     from dove_ref.runs import build_parser, config_from_args
 
     parser = build_parser(TASKS["sparse_mountain_car"])
-    for text, value in (("true", True), ("False", False)):
+    for text, value in (("true", True), ("False", False), ("TRUE", True)):
         args = parser.parse_args(["--clip_rollout_states", text])
         assert config_from_args(TASKS["sparse_mountain_car"], args).clip_rollout_states is value
     with pytest.raises(SystemExit):
@@ -269,6 +275,8 @@ def test_a_fresh_run_refuses_a_directory_with_a_run_and_overwrite_replaces_that_
     task = tiny_task()
     run(task, dataclasses.replace(task.config, K=2), tmp_path, quiet=True)
     (tmp_path / "notes.txt").write_text("mine")
+    for figure in ("learning_curve.png", "fig1_value.png"):  # as plots.plot_run names them
+        (tmp_path / figure).write_bytes(b"an old run's figure")
     with pytest.raises(SystemExit):
         main(task, [*tiny_argv(tmp_path), "--seed", "7"])
     assert f"{tmp_path} already holds a run" in capsys.readouterr().err and len(records(tmp_path)) == 2
@@ -277,6 +285,7 @@ def test_a_fresh_run_refuses_a_directory_with_a_run_and_overwrite_replaces_that_
     main(task, [*tiny_argv(tmp_path), "--seed", "7", "--overwrite"])
     assert [r["episode"] for r in records(tmp_path)] == [1] and read_config(tmp_path).seed == 7
     assert sorted(p.name for p in (tmp_path / "maps").iterdir()) == ["ep000.npz", "ep001.npz"]
+    assert not (tmp_path / "learning_curve.png").exists() and not (tmp_path / "fig1_value.png").exists()
     assert (tmp_path / "notes.txt").read_text() == "mine"
 
 
@@ -423,6 +432,43 @@ def test_a_mujoco_task_without_mujoco_is_an_argparse_error(tmp_path, capsys):
     assert not (tmp_path / "reacher").exists()
 
 
+def test_the_variants_set_m_and_beta_as_the_paper_compares_them_and_nothing_else():
+    task = TASKS["sparse_pendulum"]
+    assert task.config.M > 1 and task.config.beta > 0.0
+    expected = {"dove": (task.config.M, task.config.beta), "dve": (task.config.M, 0.0), "single": (1, 0.0)}
+    for variant, (M, beta) in expected.items():
+        cfg = variant_config(task, variant, {})
+        assert (cfg.M, cfg.beta) == (M, beta), variant
+        assert dataclasses.replace(cfg, M=task.config.M, beta=task.config.beta) == task.config, variant
+    assert sorted(VARIANTS) == sorted(expected)
+
+
+def test_the_default_run_directory_names_the_variant_the_seed_and_only_a_changed_beta_or_m():
+    task = TASKS["sparse_pendulum"]
+
+    def name(variant: str, **overrides) -> str:
+        return str(default_run_dir(task, variant, variant_config(task, variant, overrides)))
+
+    assert name("dove", seed=3) == "runs/sparse_pendulum-dove-seed3"
+    assert name("single", seed=0) == "runs/sparse_pendulum-single-seed0"
+    assert name("dove", seed=0, beta=1.5, M=7) == "runs/sparse_pendulum-dove-beta1.5-M7-seed0"
+    assert name("dve", seed=1, M=3, B=7) == "runs/sparse_pendulum-dve-M3-seed1"  # B: refused on a clash instead
+
+
+def test_the_closing_line_gives_the_last_episodes_goal_steps_or_return():
+    summary = {"first_reward_episode": 2, "goal_steps": [0, 5, 3], "returns": [-1.0, 4.0, 2.5]}
+    assert outcome(TASKS["sparse_pendulum"], summary) == "first_reward_episode=2 final_goal_steps=3"
+    assert outcome(TASKS["hopper"], summary) == "final_return=2.5"
+
+
+def test_read_records_reads_a_whole_last_line_without_its_newline(tmp_path):
+    """A file written by other means may end without a newline; only a line cut off is left out."""
+    (tmp_path / "metrics.jsonl").write_text('{"episode": 1}\n{"episode": 2}')
+    assert read_records(tmp_path) == [{"episode": 1}, {"episode": 2}]
+    (tmp_path / "metrics.jsonl").write_text('{"episode": 1}\n{"epis')
+    assert read_records(tmp_path) == [{"episode": 1}]
+
+
 def test_resume_refuses_the_run_of_another_task(tmp_path):
     car, pendulum = tiny_task("sparse_mountain_car"), tiny_task()
     assert car.config == pendulum.config  # only the task tells them apart
@@ -487,10 +533,11 @@ def test_bad_flags_are_argparse_errors_that_name_the_flag(tmp_path, capsys):
 def test_widths_read_as_comma_separated_integers_and_an_empty_value_is_none():
     from dove_ref.runs import build_parser, config_from_args
 
-    args = build_parser(TASKS["sparse_pendulum"]).parse_args(["--model_hidden", "32, 16", "--value_hidden", "",
-                                                              "--N", "none"])
+    parser = build_parser(TASKS["sparse_pendulum"])
+    args = parser.parse_args(["--model_hidden", "32, 16", "--value_hidden", "", "--N", "none"])
     cfg = config_from_args(TASKS["sparse_pendulum"], args)
     assert (cfg.model_hidden, cfg.value_hidden, cfg.N) == ((32, 16), (), None)
+    assert parser.parse_args(["--N", "None"]).N is None and parser.parse_args(["--N", "30"]).N == 30
 
 
 @pytest.mark.parametrize("name", ["sparse_pendulum", "sparse_mountain_car", "hopper"])
