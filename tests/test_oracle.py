@@ -84,6 +84,8 @@ def test_random_case_overrides_per_network():
         (lambda c: c.update({"model/b0": c["model/b0"][:, 0]}), "model/b0: expected shape (3, 1, 5)"),
         (lambda c: c.update({"policy/W0": c["policy/W0"].T.copy()}), "policy/W0: expected input size"),
         (lambda c: c.update({"batch/r": c["batch/r"][:, :-1]}), "batch/r: expected shape (M, b)"),
+        (lambda c: c.update({"batch/r": c["batch/r"][..., None]}),
+         "batch/r: expected shape (M, b) = (3, 3), got (3, 3, 1)"),
         (lambda c: c.update({"T": np.array(0)}), "T: expected an integer >= 1"),
         (lambda c: c.update({"value/hidden_activation": np.array("gelu")}),
          "value/hidden_activation: expected a 0-d string in ['identity', 'relu', 'softplus', 'swish', 'tanh']"),
@@ -451,6 +453,16 @@ def test_compare_fails_on_nan_and_reports_worst_first():
     assert oracle.discrepancies(expected, actual)["b"].index == (0, 1)
 
 
+def test_compare_orders_failing_keys_by_relative_not_absolute_error():
+    """'worst first' is by max rel err: a key off by 1 on a scale of 1000 comes after one off by 0.1 on 1."""
+    expected = {"big": np.array([1000.0, 1.0]), "small": np.array([1.0, 0.5])}
+    actual = {"big": np.array([1001.0, 1.0]), "small": np.array([1.1, 0.5])}
+    with pytest.raises(AssertionError) as info:
+        oracle.compare(expected, actual)
+    rows = [line.split()[0] for line in str(info.value).splitlines()[3:]]
+    assert rows == ["small", "big"]
+
+
 @pytest.mark.parametrize(
     ("expected", "actual", "passes"),
     [
@@ -524,6 +536,27 @@ def test_export_and_load_round_trip(tmp_path):
         oracle.load(path)
 
 
+@pytest.mark.parametrize("offset", [-1, 1])
+def test_load_refuses_an_older_or_newer_format_version(tmp_path, capsys, offset):
+    path, version = tmp_path / "case.npz", oracle.FORMAT_VERSION + offset
+    oracle.save_npz(path, {**small_case(0), "format_version": np.array(version, dtype=np.int64)})
+    message = f"{path}: format_version {version}, this dove_ref reads {oracle.FORMAT_VERSION}; re-export it"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        oracle.load(path)
+    assert oracle.main(["verify", str(path)]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {message}")
+
+
+def test_export_deflates_every_member_and_writes_format_version_as_0d_int64(tmp_path):
+    path = tmp_path / "case.npz"
+    oracle.export(path, small_case(0))
+    with zipfile.ZipFile(path) as zf:
+        members = zf.infolist()
+    assert len(members) > 1 and all(m.compress_type == zipfile.ZIP_DEFLATED for m in members)
+    with np.load(path, allow_pickle=False) as f:
+        assert f["format_version"].dtype == np.int64 and f["format_version"].shape == ()
+
+
 def test_cli_export_check_verify(tmp_path, capsys):
     case_path, theirs = tmp_path / "case.npz", tmp_path / "theirs.npz"
     args = ["export", "--seed", "3", "--out", str(case_path), "--n", "2", "--m", "1", "--M", "2", "--B", "3",
@@ -547,6 +580,25 @@ def test_cli_export_check_verify(tmp_path, capsys):
     assert oracle.main(["verify", str(case_path)]) == 0
     assert oracle.main(["keys"]) == 0
     assert "`dJ/policy/{key}`" in capsys.readouterr().out
+
+
+def test_cli_check_passes_an_error_within_atol(tmp_path, capsys):
+    case_path, theirs = tmp_path / "case.npz", tmp_path / "theirs.npz"
+    oracle.export(case_path, small_case(0))
+    _, expected = oracle.load(case_path)
+    np.savez(theirs, **{**expected, "J": expected["J"] + 1e-6})  # off by 1e-6 absolute
+    for atol, status in (("0", 1), ("1e-7", 1), ("1e-5", 0)):
+        assert oracle.main(["check", str(case_path), str(theirs), "--rtol", "0", "--atol", atol]) == status, atol
+    assert capsys.readouterr().out.endswith(f"OK: all {len(expected)} keys match (worst: J, max rel err "
+                                            f"{1e-6 / abs(float(expected['J'])):.2e})\n")
+
+
+@pytest.mark.parametrize(("rel", "status"), [(1e-14, 0), (1e-11, 1)])
+def test_cli_verify_default_rtol_is_1e_13(tmp_path, capsys, rel, status):
+    path, case = tmp_path / "case.npz", small_case(0)
+    oracle.export(path, case, expected={k: v * (1 + rel) for k, v in oracle.evaluate(case).items()})
+    assert oracle.main(["verify", str(path)]) == status
+    assert capsys.readouterr().out.startswith(f"{'FAIL' if status else 'OK'}: {path}\n")
 
 
 def test_cli_runs_as_a_module(tmp_path):
