@@ -1,7 +1,9 @@
 """examples/car_schedules.py: bang-bang schedules of the sparse mountain car, and a run's first push."""
 
 import dataclasses
+import json
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -186,3 +188,13 @@ def test_the_script_names_a_directory_that_is_not_a_car_run(tmp_path, capsys):
         with pytest.raises(SystemExit):
             load_schedules().main([str(directory)])
         assert f"{directory}: {message}" in capsys.readouterr().err
+
+
+def test_a_metrics_line_past_the_checkpoint_is_not_read_as_an_episode(car_run, tmp_path):
+    """A run stopped after a metrics line but before its checkpoint: the script reads the checkpoint's episodes."""
+    shutil.copytree(car_run, tmp_path / "run")
+    extra = {**records(car_run)[-1], "episode": len(records(car_run)) + 1, "steps": 7}
+    with open(tmp_path / "run" / "metrics.jsonl", "a") as f:
+        f.write(json.dumps(extra) + "\n")
+    agent, steps = load_schedules().load_car_run(tmp_path / "run")
+    assert steps == [record["steps"] for record in records(car_run)] and len(steps) == agent.episode == 3

@@ -3,6 +3,7 @@ tests/test_runs.py)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from dove_ref.flags import positive_int, seed_int
@@ -18,3 +19,24 @@ def test_a_seed_that_is_not_an_integer_at_least_zero_is_an_argparse_error(value,
     assert exit_.value.code == 2
     assert f"argument --seeds: expected a seed, an integer >= 0, got '{value}'" in capsys.readouterr().err
     assert seed_int("0") == 0 and seed_int(" 7") == 7 and positive_int("3") == 3
+
+
+def test_the_last_tenth_mean_is_over_the_last_tenth_of_the_episodes(capsys):
+    baseline = load_example("random_baseline")
+    baseline.main(["sparse_pendulum", "--episodes", "20", "--seeds", "0"])
+    returns = baseline.baseline_returns("sparse_pendulum", 20, 0)
+    line = capsys.readouterr().out.strip()
+    assert line.endswith(f" mean_return={np.mean(returns):.3f} mean_return_last_tenth={np.mean(returns[-2:]):.3f}")
+
+
+def test_the_random_baseline_gives_the_same_returns_for_the_same_seed():
+    baseline = load_example("random_baseline")
+    assert baseline.baseline_returns("sparse_pendulum", 2, 3) == baseline.baseline_returns("sparse_pendulum", 2, 3)
+
+
+def test_seeds_do_not_share_their_episodes_start_states():
+    """Reset seeds seed + episode would give seed 0's second episode seed 1's first start; the hopper's start is
+    random and `still` deterministic, so equal starts would give equal returns."""
+    baseline = load_example("random_baseline")
+    second_of_seed_0 = baseline.baseline_returns("hopper", 2, 0, "still")[1]
+    assert second_of_seed_0 != baseline.baseline_returns("hopper", 1, 1, "still")[0]

@@ -1,0 +1,43 @@
+"""dove_ref.maps: the Figure 1 maps over a plane of states, checked against the agent's networks state by state."""
+
+import numpy as np
+import pytest
+
+from dove_ref.maps import plane_maps, state_maps
+from dove_ref.mlp import forward
+from dove_ref.tasks import TASKS
+from tests.builders import ready_agent
+
+PLANE = TASKS["sparse_pendulum"].plane
+
+
+@pytest.fixture(scope="module")
+def agent():
+    return ready_agent()[0]
+
+
+def test_the_grid_has_x_along_columns_and_y_along_rows():
+    X, Y = PLANE.grid(5)
+    xs, ys = np.linspace(*PLANE.x_range, 5), np.linspace(*PLANE.y_range, 5)
+    assert np.array_equal(X, np.tile(xs, (5, 1))) and np.array_equal(Y, np.tile(ys[:, None], (1, 5)))
+
+
+def test_each_cell_of_the_plane_maps_is_the_state_maps_at_its_grid_point(agent):
+    maps = plane_maps(agent, PLANE, size=5)
+    for i, j in ((0, 4), (1, 3), (4, 0), (2, 2)):
+        cell = state_maps(agent, PLANE.to_obs(maps["X"][i, j : j + 1], maps["Y"][i, j : j + 1]))
+        for key, value in cell.items():
+            assert maps[key][i, j] == pytest.approx(value[0], rel=1e-12, abs=1e-12), key
+
+
+def test_reward_std_is_the_population_std_and_value_the_value_network_at_each_state(agent):
+    """reward_std over the M particles with ddof 0, as r.std() of the rollouts; value V(s), not the UCB target."""
+    obs = PLANE.to_obs(np.array([0.3, -2.0, 3.0]), np.array([1.0, 0.0, -6.0]))
+    maps = state_maps(agent, obs)
+    x = np.concatenate([obs, agent.act(obs)], axis=1)
+    r = forward(agent.model, np.broadcast_to(x, (agent.config.M, *x.shape)))[0][..., obs.shape[1]]
+    mean = r.sum(axis=0) / agent.config.M
+    np.testing.assert_allclose(maps["reward_mean"], mean, rtol=1e-12)
+    np.testing.assert_allclose(maps["reward_std"], np.sqrt(((r - mean) ** 2).sum(axis=0) / agent.config.M),
+                               rtol=1e-10)
+    assert np.array_equal(maps["value"], forward(agent.value, obs)[0][:, 0])
