@@ -1,6 +1,8 @@
 """Sweeps: the same numbers as runs started alone, what a sweep does with the run directories it finds,
 and its command line, checked before any worker starts."""
 
+import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -14,9 +16,9 @@ import pytest
 from dove_ref import Config
 from dove_ref.agent import record_keys
 from dove_ref.plots import table, variant_table
-from dove_ref.run_files import read_config
+from dove_ref.run_files import read_config, write_json
 from dove_ref.runs import run
-from dove_ref.sweep import check_variants, main, parse_overrides, plan, sweep
+from dove_ref.sweep import check_variants, main, parse_overrides, plan, run_config, sweep
 from dove_ref.tasks import TASKS
 from tests.test_runs import ROOT, TINY, records, without_time
 
@@ -238,3 +240,81 @@ def test_a_table_of_a_task_without_a_goal_has_no_reward_column(tmp_path):
     header, rule, row = table(tmp_path, summaries, "return", goal=False).splitlines()
     assert header == "| variant | seed | return per episode | mean, last 3 | seconds |" and rule.count("|") == 6
     assert row.count("|") == 6
+
+
+def test_a_sweep_resumes_a_run_stopped_before_its_episodes_were_done(tmp_path):
+    """A run of K=2 stopped after episode 1 has config.json's K but is not finished: resumed, not skipped."""
+    out, overrides = tmp_path / "sweep", {"K": 2, **TINY}
+    directory, cfg = out / "dve-seed0", run_config("sparse_pendulum", "dve", 0, {**overrides, "K": 1})
+    run(TASKS["sparse_pendulum"], cfg, directory, variant="dve", quiet=True)
+    # config.json and summary.json as a K=2 run writes them after its first episode
+    write_json(directory / "config.json", dataclasses.replace(cfg, K=2).to_dict())
+    summary = json.loads((directory / "summary.json").read_text())
+    write_json(directory / "summary.json", {**summary, "finished": False})
+    assert plan("sparse_pendulum", ["dve"], [0], out, overrides) == [("dve", 0, directory, "resume")]
+    resumed = sweep("sparse_pendulum", ["dve"], [0], out, overrides=overrides, workers=1)
+    assert resumed[0]["episodes"] == 2 and resumed[0]["finished"]
+
+
+def test_a_sweep_refuses_the_run_of_another_task_with_the_same_config(tmp_path):
+    cfg = run_config("sparse_pendulum", "dve", 0, {"K": 1, **TINY})
+    run(TASKS["sparse_pendulum"], cfg, tmp_path / "dve-seed0", variant="dve", quiet=True)
+    same = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "seed"}
+    assert run_config("sparse_mountain_car", "dve", 0, same) == cfg  # only the task tells them apart
+    with pytest.raises(ValueError, match=r"dve-seed0: a run of sparse_pendulum, not sparse_mountain_car\. Give"):
+        plan("sparse_mountain_car", ["dve"], [0], tmp_path, same)
+
+
+def test_a_sweep_starts_over_a_run_stopped_in_its_first_episode(tmp_path):
+    """Such a run left config.json, an empty metrics.jsonl and maps/ep000.npz, but no checkpoint to resume."""
+    overrides = {"K": 1, **TINY}
+    directory = tmp_path / "dve-seed0"
+    directory.mkdir()
+    write_json(directory / "config.json", run_config("sparse_pendulum", "dve", 0, overrides).to_dict())
+    (directory / "metrics.jsonl").write_text("")
+    (directory / "maps").mkdir()
+    np.savez(directory / "maps" / "ep000.npz", value=np.zeros(2))
+    assert plan("sparse_pendulum", ["dve"], [0], tmp_path, overrides) == [("dve", 0, directory, "run")]
+    summaries = sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides=overrides, workers=1)
+    assert summaries[0]["episodes"] == 1 and summaries[0]["finished"]
+    assert [r["episode"] for r in records(directory)] == [1]
+
+
+def fake_sweep(out: Path, returns: dict[tuple[str, int], list[float]]) -> list[dict]:
+    """A sweep directory whose runs (variant, seed) have these returns, and its summary.json."""
+    summaries = []
+    for (variant, seed), values in returns.items():
+        directory = out / f"{variant}-seed{seed}"
+        directory.mkdir(parents=True)
+        (directory / "metrics.jsonl").write_text(
+            "".join(json.dumps({"episode": i, "return": r}) + "\n" for i, r in enumerate(values, 1)))
+        summaries.append({"variant": variant, "seed": seed, "first_reward_episode": None, "seconds": 1.0})
+    write_json(out / "summary.json", summaries)
+    return summaries
+
+
+def test_the_tables_average_the_last_episodes_of_a_run_longer_than_last(tmp_path):
+    summaries = fake_sweep(tmp_path, {("dve", 0): [1.0, 2.0, 3.0, 4.0, 5.0], ("dve", 1): [10.0]})
+    rows = table(tmp_path, summaries, "return", goal=False).splitlines()
+    assert rows[2:] == ["| dve | 0 | 1 2 3 4 5 | 4 | 1 |", "| dve | 1 | 10 | 10 | 1 |"]
+    assert variant_table(tmp_path, summaries, "return").splitlines()[2] == "| dve | 2 | 7 | 4 | 10 |"
+
+
+def test_the_sweep_plot_draws_mean_and_std_over_seeds_to_the_longest_run(tmp_path, monkeypatch):
+    """A run stopped early (diverged) leaves the others' episodes after its last one to be drawn."""
+    pytest.importorskip("matplotlib", reason="matplotlib is not installed (pip install -e '.[plot]')")
+    from matplotlib.axes import Axes
+
+    from dove_ref import plots
+
+    fake_sweep(tmp_path, {("dove", 0): [1.0, 2.0, 3.0], ("dove", 1): [3.0, 6.0]})
+    bands, fill_between = [], Axes.fill_between
+
+    def record(ax, x, y1, y2, **kwargs):
+        bands.append((x, y1, y2))
+        return fill_between(ax, x, y1, y2, **kwargs)
+
+    monkeypatch.setattr(Axes, "fill_between", record)
+    plots.plot_sweep(tmp_path)
+    [(episodes, low, high)] = bands
+    assert episodes.tolist() == [1, 2, 3] and low.tolist() == [1.0, 2.0, 3.0] and high.tolist() == [3.0, 6.0, 3.0]
