@@ -129,6 +129,20 @@ def test_initial_policy_produces_no_visible_motion(obs_space, act_space):
         assert a.shape == act_space.shape and np.abs(a - centre).max() <= 1e-3
 
 
+def test_the_networks_read_states_in_units_of_the_observation_scale_and_the_policy_spans_its_box():
+    """Policy and V see s / obs_scale (the car's velocity is 0.07 wide, its position 1.8), and a saturated
+    policy reaches either bound of an off-centre action box."""
+    obs_space = spaces.Box(np.array([-1.2, -0.07]), np.array([0.6, 0.07]), dtype=np.float64)
+    agent = DOVE(obs_space, OFF_CENTRE_ACT, Config())
+    np.testing.assert_allclose(agent.obs_scale, [0.9, 0.07], rtol=1e-15)  # the Box's half-ranges
+    for net in (agent.policy, agent.value):
+        np.testing.assert_array_equal(net["in_std"], agent.obs_scale)
+    last = f"b{len(Config().policy_hidden)}"
+    for sign, bound in ((1.0, OFF_CENTRE_ACT.high), (-1.0, OFF_CENTRE_ACT.low)):
+        agent.policy = {**agent.policy, last: np.full(2, sign * 40.0)}  # tanh(+-40) = +-1 in float64
+        np.testing.assert_array_equal(agent.act(np.zeros(2)), bound)
+
+
 def test_act_is_deterministic():
     env = pendulum()
     agent, _ = trained(0)
@@ -410,15 +424,21 @@ def test_the_policy_step_is_adam_ascent_on_j_minus_the_squash_penalty():
     small = dataclasses.replace(cfg, policy_lr=1e-7)
     (stepped, *_), _ = policy_value_step(agent.policy, agent.value, agent.model, fresh, agent.value_opt, s0, small)
     assert objective(stepped) > objective(agent.policy)
+    # the default weight acts as well: its step is not the unpenalised one
+    args = (agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt, s0)
+    weights = (0.0, Config().squash_penalty)
+    plain, penalised = (policy_value_step(*args, dataclasses.replace(cfg, squash_penalty=w))[0][0] for w in weights)
+    assert weights[1] > 0 and any(not np.array_equal(plain[k], penalised[k]) for k in trainable_keys(plain))
 
 
 def test_value_steps_repeat_the_value_step_against_targets_under_the_updated_value():
     """Config.value_steps = 3: the same policy step as with 1, then three value steps, each against the
     ucb recomputed under the V that the previous one left; the reported loss is the first step's."""
     agent, s0 = ready_agent()
-    cfg = dataclasses.replace(agent.config, value_steps=3)
+    one = dataclasses.replace(agent.config, value_lr=3e-2, policy_lr=1e-3)  # V's own learning rate
+    cfg = dataclasses.replace(one, value_steps=3)
     args = (agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt, s0)
-    (policy1, value1, _, value_opt1), stats1 = policy_value_step(*args, agent.config)
+    (policy1, value1, _, value_opt1), stats1 = policy_value_step(*args, one)
     (policy3, value3, _, value_opt3), stats3 = policy_value_step(*args, cfg)
     for key in policy1:
         np.testing.assert_array_equal(policy3[key], policy1[key])

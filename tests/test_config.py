@@ -68,9 +68,7 @@ def test_every_field_has_a_docstring_in_the_source():
     assert fields == [f.name for f in dataclasses.fields(Config)]
 
 
-@pytest.mark.parametrize(
-    ("overrides", "match"),
-    [
+BAD_VALUES = [
         ({"beta": -1}, r"Config.beta: expected a finite beta >= 0 \(beta = 0 is greedy\), got -1"),
         ({"beta": math.nan}, r"Config.beta: expected a finite beta >= 0"),
         ({"M": 0}, r"Config.M: expected an integer >= 1, got 0"),
@@ -108,11 +106,40 @@ def test_every_field_has_a_docstring_in_the_source():
         ({"unperturbed_fraction": 1.5}, r"Config.unperturbed_fraction: expected a value in \[0, 1\], got 1.5"),
         ({"unperturbed_fraction": -0.1}, r"Config.unperturbed_fraction"),
         ({"unperturbed_fraction": float("nan")}, r"Config.unperturbed_fraction"),
-    ],
-)
+        ({"model_steps": 0}, r"Config.model_steps: expected an integer >= 1, got 0"),
+        ({"model_batch_size": 0}, r"Config.model_batch_size: expected an integer >= 1, got 0"),
+        ({"perturb_floor": 0.0}, r"Config.perturb_floor: expected a finite value > 0, got 0.0"),
+        ({"input_std_floor": -0.1}, r"Config.input_std_floor: expected a finite value > 0"),
+        ({"target_std_floor": 0.0}, r"Config.target_std_floor: expected a finite value > 0"),
+        ({"reward_std_floor": math.inf}, r"Config.reward_std_floor: expected a finite value > 0"),
+        ({"policy_lr": 0.0}, r"Config.policy_lr: expected a finite value > 0"),
+        ({"policy_init_scale": 0.0}, r"Config.policy_init_scale: expected a finite value > 0"),
+        ({"value_lr": math.nan}, r"Config.value_lr: expected a finite value > 0"),
+        ({"value_init_scale": 0.0}, r"Config.value_init_scale: expected a finite value > 0"),
+        ({"value_std_floor": 0.0}, r"Config.value_std_floor: expected a finite value > 0, got 0.0"),
+        ({"adam_eps": 0.0}, r"Config.adam_eps: expected a finite value > 0"),
+        ({"squash_penalty": -1.0}, r"Config.squash_penalty: expected a finite value >= 0, got -1.0"),
+        ({"value_target_tau": 0.0}, r"Config.value_target_tau: expected a value in \(0, 1\], got 0.0"),
+        ({"adam_beta2": 1.0}, r"Config.adam_beta2: expected a value in \[0, 1\), got 1.0"),
+]
+"""A refused value of each Config field (some more than one), and the start of its message."""
+
+
+@pytest.mark.parametrize(("overrides", "match"), BAD_VALUES)
 def test_bad_values_raise_a_clear_value_error(overrides, match):
     with pytest.raises(ValueError, match=match):
         Config(**overrides)
+
+
+def test_every_config_field_has_a_refused_value_among_the_bad_values():
+    covered = {name for overrides, _ in BAD_VALUES for name in overrides}
+    assert [f.name for f in dataclasses.fields(Config) if f.name not in covered] == []
+
+
+def test_adam_kwargs_and_rollout_kwargs_carry_the_configs_values():
+    cfg = Config(adam_beta1=0.5, adam_beta2=0.9, adam_eps=1e-6, T=7, gamma=0.9, beta=0.3, eps_sigma=1e-4)
+    assert cfg.adam_kwargs == {"beta1": 0.5, "beta2": 0.9, "eps": 1e-6}
+    assert cfg.rollout_kwargs == {"T": 7, "gamma": 0.9, "beta": 0.3, "eps_sigma": 1e-4}
 
 
 def test_boundary_values_are_accepted():
