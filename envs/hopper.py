@@ -133,7 +133,6 @@ class HopperEnv(gym.Env):
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self._body = build(INIT_QPOS, np.zeros(6))
 
-
     def _obs(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         return np.concatenate([qpos[1:], np.clip(qvel, -VELOCITY_CLIP, VELOCITY_CLIP)]).astype(np.float32)
 
