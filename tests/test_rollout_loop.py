@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from dove_ref.mlp import forward, init_mlp, trainable_keys
@@ -52,6 +52,13 @@ def naive_rollout(policy, model, value, s0, *, T, gamma, beta, eps_sigma, state_
     return eta, mu, sigma, mu + beta * sigma, v_T
 
 
+def assert_close(actual: np.ndarray | float, desired: np.ndarray | float) -> None:
+    """Each entry within 1e-12 of itself or of the array's largest entry (an exact 0 must be 0): an entry that is
+    the small remainder of a cancellation carries the rounding of terms larger than itself."""
+    scale = float(np.abs(desired).max(initial=0.0))
+    np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-12 * scale)
+
+
 @given(
     seed=seeds, n=dims, m=dims, hidden=hidden_sizes,
     acts=st.tuples(*(st.sampled_from(HIDDEN_ACTIVATIONS),) * 3),
@@ -59,6 +66,10 @@ def naive_rollout(policy, model, value, s0, *, T, gamma, beta, eps_sigma, state_
     gamma=st.floats(0.0, 0.999), beta=st.one_of(st.just(0.0), st.floats(0.0, 5.0)),
     eps_sigma=st.sampled_from([1e-8, 1e-4]), boxed=st.booleans(),
 )
+# found by the thorough profile: V(s_T) at [0, 0] is -8.6e-5 in an array whose largest entry is 0.55, and the two
+# summation orders differ by 1.1e-16 there, 4.5e-12 of the entry
+@example(seed=1529, n=2, m=4, hidden=(4, 4), acts=("tanh", "swish", "tanh"), M=4, B=2, T=2, gamma=0.0, beta=0.0,
+         eps_sigma=1e-8, boxed=False)
 def test_vectorised_rollout_equals_naive_loop(seed, n, m, hidden, acts, M, B, T, gamma, beta, eps_sigma, boxed):
     """With boxed, predicted states are clipped to a box with bounds at +-0.5 in some dimensions (others
     unbounded, as an observation Box may be)."""
@@ -71,13 +82,9 @@ def test_vectorised_rollout_equals_naive_loop(seed, n, m, hidden, acts, M, B, T,
     out, _ = ucb_rollout(policy, model, value, s0, **kw)
     eta, mu, sigma, ucb, v_T = naive_rollout(policy, model, value, s0, **kw)
     assert out.eta.shape == out.v_T.shape == (M, B) and out.mu.shape == out.sigma.shape == out.ucb.shape == (B,)
-    # rtol only, no atol; values that are 0 by construction (gamma = 0 terms) are exactly 0 in both
-    np.testing.assert_allclose(out.eta, eta, rtol=1e-12)
-    np.testing.assert_allclose(out.mu, mu, rtol=1e-12)
-    np.testing.assert_allclose(out.sigma, sigma, rtol=1e-12)
-    np.testing.assert_allclose(out.ucb, ucb, rtol=1e-12)
-    np.testing.assert_allclose(out.J, sum(ucb) / B, rtol=1e-12)
-    np.testing.assert_allclose(out.v_T, v_T, rtol=1e-12)
+    for actual, desired in ((out.eta, eta), (out.mu, mu), (out.sigma, sigma), (out.ucb, ucb), (out.v_T, v_T)):
+        assert_close(actual, desired)
+    np.testing.assert_allclose(out.J, sum(ucb) / B, rtol=1e-12, atol=1e-12 * float(np.abs(ucb).max()))
     # the cache-free rollout of the value step's target computes the same numbers, bit for bit
     plain = ucb_returns(policy, model, value, s0, **kw)
     for name in ("eta", "mu", "sigma", "ucb", "v_T"):
