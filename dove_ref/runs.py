@@ -114,7 +114,7 @@ def default_run_dir(task: Task, variant: str, cfg: Config) -> Path:
     differ from the variant's; no other field (a run with other flags there is refused, check_run_dir)."""
     base = variant_config(task, variant, {"seed": cfg.seed})
     extra = "".join(f"-{k}{getattr(cfg, k):g}" for k in ("beta", "M") if getattr(cfg, k) != getattr(base, k))
-    return Path("runs") / f"{task.name}-{variant}{extra}-seed{cfg.seed}"
+    return Path("runs") / f"{task.dir_name}-{variant}{extra}-seed{cfg.seed}"
 
 
 def format_record(record: dict) -> str:
@@ -251,7 +251,7 @@ def main(task: Task, argv: list[str] | None = None) -> dict:
         cfg = config_from_args(task, args)
         out = args.out or default_run_dir(task, args.variant, cfg)
         check_run_dir(task.name, cfg, out, resume=args.resume, overwrite=args.overwrite)
-        task.check_available()
+        task.check_env(cfg)
         if args.plot:
             from dove_ref.plots import require_matplotlib
 

@@ -40,7 +40,7 @@ from dove_ref.run_files import (
     write_json,
 )
 from dove_ref.runs import VARIANTS, check_variants, keep_freed_memory, outcome, run, variant_config
-from dove_ref.tasks import TASKS, Task
+from dove_ref.tasks import TASKS, Task, get_task
 
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -50,7 +50,7 @@ NOT_SET = {"seed": "--seeds", "K": "--episodes"}
 
 def run_config(task_name: str, variant: str, seed: int, overrides: dict) -> Config:
     """The Config of one run of a sweep: runs.variant_config with the overrides and the seed."""
-    return variant_config(TASKS[task_name], variant, {**overrides, "seed": seed})
+    return variant_config(get_task(task_name), variant, {**overrides, "seed": seed})
 
 
 def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) -> dict:
@@ -58,7 +58,7 @@ def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) 
     checkpoint if it has one, else started afresh, over what an unfinished first episode left (`plan`
     has checked the directory)."""
     resume = (Path(out) / "checkpoint.npz").exists()
-    return run(TASKS[task_name], run_config(task_name, variant, seed, overrides), Path(out), variant=variant,
+    return run(get_task(task_name), run_config(task_name, variant, seed, overrides), Path(out), variant=variant,
                resume=resume, overwrite=not resume, quiet=True)
 
 
@@ -119,8 +119,7 @@ def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
     """(variant, seed, directory, 'run' | 'resume' | 'skip') per run of the sweep, in (variant, seed)
     order; ValueError, before anything runs, for an unknown task, a repeated variant or seed, or run
     directories that hold another Config's runs (each named, with the fields that differ)."""
-    if task_name not in TASKS:
-        raise ValueError(f"unknown task {task_name!r}; expected one of {sorted(TASKS)}")
+    get_task(task_name)  # a task's name or a gymnasium env id, else ValueError
     if "seed" in (overrides or {}):
         raise ValueError("overrides: seed is set by --seeds, not per sweep")
     check_variants(variants, overrides or {})
@@ -164,7 +163,7 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
                                  initializer=_init_worker, initargs=(os.getpid(),)) as pool:
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
-                print(f"# done {v} seed {s}: {outcome(TASKS[task_name], summary)}{stopped}", flush=True)
+                print(f"# done {v} seed {s}: {outcome(get_task(task_name), summary)}{stopped}", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     summaries = [read_summary(d) for _, _, d, _ in jobs]
     write_json(out / "summary.json", summaries)
@@ -182,7 +181,7 @@ def require_ray():
 
 def check_metrics(task_name: str, metrics: list[str]) -> None:
     """ValueError unless every metric is a key of the task's run records (agent.record_keys)."""
-    keys = record_keys(TASKS[task_name].info_keys)
+    keys = record_keys(get_task(task_name).info_keys)
     unknown = [m for m in metrics if m not in keys]
     if unknown:
         raise ValueError(f"--metric {' '.join(unknown)}: not a key of {task_name}'s records; expected one of "
@@ -218,14 +217,16 @@ def parse_overrides(task: Task, items: list[str], not_set: Mapping[str, str] = N
 def build_parser() -> argparse.ArgumentParser:
     """The sweep's command line; every number is checked here, before any run starts."""
     parser = argparse.ArgumentParser(description="Run several seeds and variants of one DOVE task.")
-    parser.add_argument("task", choices=sorted(TASKS))
+    parser.add_argument("task", help=f"a task ({', '.join(TASKS)}) or a gymnasium env id with Box spaces, "
+                                     "run with the Config defaults (dove_ref.tasks.get_task)")
     parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["dove", "dve", "single"],
                         help="variants to run, each once (default dove dve single)")
     parser.add_argument("--seeds", nargs="+", type=seed_int, default=[0, 1, 2, 3, 4],
                         help="seeds to run, each once (default 0 1 2 3 4)")
     episodes = ", ".join(f"{name} {task.config.K}" for name, task in TASKS.items())
     parser.add_argument("--episodes", type=positive_int,
-                        help=f"episodes per run (Config.K; default the task's: {episodes}); a finished run "
+                        help=f"episodes per run (Config.K; default the task's: {episodes}; an env id's "
+                             f"{Config().K}); a finished run "
                              "of fewer episodes is continued to them")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="Config overrides for every run, read as the run scripts' --FIELD flags, "
@@ -247,14 +248,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = build_parser()
     args = parser.parse_args(argv)
-    out = args.out or Path("runs") / f"sweep-{args.task}"
     try:
-        overrides = parse_overrides(TASKS[args.task], args.set)
+        task = get_task(args.task)
+        out = args.out or Path("runs") / f"sweep-{task.dir_name}"
+        overrides = parse_overrides(task, args.set)
         if args.episodes is not None:
             overrides["K"] = args.episodes
         plan(args.task, args.variants, args.seeds, out, overrides)  # sweep() plans again; this is for the message
         check_metrics(args.task, args.metric)
-        TASKS[args.task].check_available()
+        task.check_env(run_config(args.task, args.variants[0], args.seeds[0], overrides))
         if args.ray is not None:
             require_ray()
         if args.plot:
@@ -268,7 +270,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                       ray_address=args.ray)
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
-            print(table(out, summaries, metric, goal=TASKS[args.task].goal), flush=True)
+            print(table(out, summaries, metric, goal=task.goal), flush=True)
             print(variant_table(out, summaries, metric), flush=True)
     except ValueError as err:
         parser.error(str(err))

@@ -6,11 +6,15 @@ not public: every value here is ours, and was picked on the task named).
     hopper               dove_envs/Hopper-v0              section 7.2 (pymunk stand-in for MuJoCo's Hopper)
     hopper_mbbl          dove_envs/Hopper-v0              the same with MBBL's Hopper reward, the paper's benchmark
     reacher_mujoco, hopper_mujoco, half_cheetah_mujoco    MuJoCo's v5 envs (the `mujoco` extra)
+
+`get_task` also makes a Task of any gymnasium env id with Box spaces ("Pendulum-v1"), with the Config defaults.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -19,6 +23,7 @@ import numpy as np
 from dove_envs import hopper, sparse_mountain_car, sparse_pendulum  # importing dove_envs registers its ids
 from gymnasium.envs import registration
 
+from dove_ref.checks import action_box, box_space
 from dove_ref.config import Config
 from dove_ref.maps import Plane
 
@@ -54,6 +59,29 @@ class Task:
         except gymnasium.error.DependencyNotInstalled as err:
             raise ValueError(f"{self.env_id} needs a package that is not installed: {err}. For MuJoCo's envs: "
                              'pip install -e ".[mujoco]"') from err
+
+    def check_env(self, cfg: Config) -> None:
+        """ValueError unless DOVE can run `cfg` on the env (before a run writes anything): its package is
+        installed (`check_available`), its spaces are 1-d Boxes, the action Box is finite, and an episode is
+        bounded, by cfg.N or by the env's time limit."""
+        self.check_available()
+        env = self.make_env()
+        try:
+            box_space(env.observation_space, f"{self.env_id}: observation_space")
+            try:
+                action_box(env.action_space)
+            except ValueError as err:
+                raise ValueError(f"{self.env_id}: {err}") from None
+            if cfg.N is None and env.spec.max_episode_steps is None:
+                raise ValueError(f"{self.env_id} has no time limit (spec.max_episode_steps is None); expected "
+                                 "Config.N to bound an episode (a run's --N, a sweep's --set N=...)")
+        finally:
+            env.close()
+
+    @property
+    def dir_name(self) -> str:
+        """The name as a run directory's: an env id's "/" and ":" (namespace, module) become "-"."""
+        return re.sub(r"[^\w.-]+", "-", self.name)
 
 
 def pendulum_obs(th: np.ndarray, thdot: np.ndarray) -> np.ndarray:
@@ -125,3 +153,21 @@ TASKS: dict[str, Task] = {
                                 goal=False),
 }
 """Every task that the examples and `dove_ref.sweep` know by name."""
+
+
+def get_task(name: str) -> Task:
+    """The task `name` of TASKS; else, if `name` is a gymnasium env id ("Pendulum-v1"; "module:Env-v0" imports
+    the module that registers it, as gymnasium.make does), a Task of that env named after it, with the Config
+    defaults (ours, chosen on the sparse pendulum, not on that env), no goal region and no map plane. ValueError
+    if it is neither; `Task.check_env` then checks the env's spaces."""
+    if name in TASKS:
+        return TASKS[name]
+    module, _, env_id = name.rpartition(":")
+    try:
+        if module:
+            importlib.import_module(module)
+        gymnasium.spec(env_id)
+    except (gymnasium.error.Error, ImportError) as err:
+        raise ValueError(f"{name!r} is neither a task ({', '.join(TASKS)}) nor a registered gymnasium env id "
+                         f"({type(err).__name__}: {err})") from None
+    return Task(name=name, env_id=env_id, config=Config(), goal=False)

@@ -1,4 +1,4 @@
-"""Baseline policies on any task, for its returns beside DOVE's (e.g. Reacher-v5's, section 7.2).
+"""Baseline policies on any task or gymnasium env id, for its returns beside DOVE's (e.g. Reacher-v5's, section 7.2).
 
     python examples/random_baseline.py reacher_mujoco --episodes 100 --seeds 0 1 2                  # random
     python examples/random_baseline.py reacher_mujoco --episodes 100 --seeds 0 1 2 --policy still   # no motion
@@ -19,7 +19,7 @@ import argparse
 import numpy as np
 
 from dove_ref.flags import positive_int, seed_int
-from dove_ref.tasks import TASKS
+from dove_ref.tasks import TASKS, get_task
 
 POLICIES = ("random", "still", "hold")
 HOLD_TASKS = ("hopper", "hopper_mbbl", "hopper_mujoco")
@@ -44,7 +44,7 @@ def check_policy(task_name: str, policy: str) -> None:
 def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "random") -> list[float]:
     """Returns of `episodes` episodes of the baseline `policy` (one of POLICIES) on the task's env."""
     check_policy(task_name, policy)
-    env = TASKS[task_name].make_env()
+    env = get_task(task_name).make_env()
     env.action_space.seed(seed)
     centre = ((env.action_space.low + env.action_space.high) / 2).astype(env.action_space.dtype)
     returns = []
@@ -66,7 +66,7 @@ def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "ra
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("task", choices=sorted(TASKS))
+    parser.add_argument("task", help=f"a task ({', '.join(TASKS)}) or a gymnasium env id with Box spaces")
     parser.add_argument("--episodes", type=positive_int, default=100, help="episodes per seed, >= 1 (default 100)")
     parser.add_argument("--seeds", type=seed_int, nargs="+", default=[0], help="seeds, >= 0 (default 0)")
     parser.add_argument("--policy", choices=POLICIES, default="random",
@@ -75,7 +75,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     try:
         check_policy(args.task, args.policy)
-        TASKS[args.task].check_available()  # MuJoCo's envs need the mujoco extra
+        task = get_task(args.task)
+        task.check_env(task.config)  # MuJoCo's envs need the mujoco extra
     except ValueError as error:
         parser.error(str(error))
     for seed in args.seeds:

@@ -1,0 +1,30 @@
+"""DOVE on any gymnasium env with Box observation and action spaces: the same agent, flags and run files.
+
+    python examples/any_env.py Pendulum-v1 --episodes 10
+    python examples/any_env.py MountainCarContinuous-v0 --T 25 --plot
+    python examples/any_env.py my_package.envs:MyEnv-v0      # imports my_package.envs, which registers MyEnv-v0
+    python examples/any_env.py Pendulum-v1 --help            # every Config field is a flag, with its default
+
+The first argument is a gymnasium env id, or a task of dove_ref.tasks by name (sparse_pendulum, hopper, ...).
+An env id runs with the Config defaults, which are ours and were chosen on the sparse pendulum, not on that
+env. An env without a time limit needs --N. Before anything runs, an env that DOVE cannot drive is a usage
+error: Discrete spaces, an action Box with an infinite bound, or an env id that gymnasium does not know. A
+run with no goal region gets no goal steps or maps; its last line gives the last return.
+"""
+
+import sys
+
+from dove_ref.runs import main
+from dove_ref.tasks import get_task
+
+USAGE = "usage: python examples/any_env.py ENV_ID [flags]"
+
+if __name__ == "__main__":
+    if sys.argv[1:2] in ([], ["-h"], ["--help"]):
+        print(f"{USAGE}\n\n{__doc__}flags: python examples/any_env.py ENV_ID --help")
+        sys.exit(0 if sys.argv[1:] else 2)
+    try:
+        task = get_task(sys.argv[1])
+    except ValueError as err:
+        sys.exit(f"{USAGE}\nany_env.py: error: {err}")
+    main(task, sys.argv[2:])
