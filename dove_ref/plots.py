@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from dove_ref.oracle_files import load_npz
-from dove_ref.run_files import first_reward_episode, read_records, run_metric, sweep_run_dir
+from dove_ref.run_files import first_reward_episode, read_records, read_summary, run_metric, sweep_run_dir
 
 MAP_TITLES = {
     "reward_mean": "learned reward, mean over particles",
@@ -63,15 +63,22 @@ def _map_panels(maps: dict[str, np.ndarray], keys: list[str], title: str, path: 
     return path
 
 
-def plot_learning(records: list[dict], path: Path, title: str) -> Path:
-    """Episodic return and steps in the goal region against episodes."""
+def plot_learning(records: list[dict], path: Path, title: str, goal: bool = True) -> Path:
+    """Episodic return against episodes, beside the steps in the goal region if the task has one (`goal`),
+    else beside the first episode mean of an info entry (the hopper's mean_x_velocity), if the records hold one."""
     plt = _pyplot()
     episodes = [r["episode"] for r in records]
-    fig, (ax_r, ax_g) = plt.subplots(1, 2, figsize=(9, 3.4))
-    ax_r.plot(episodes, [r["return"] for r in records], marker="o")
-    ax_r.set(xlabel="episode", ylabel="return", title="episodic return")
-    ax_g.plot(episodes, [r["goal_steps"] for r in records], marker="o", color="tab:green")
-    ax_g.set(xlabel="episode", ylabel="steps in goal region", title="goal steps")
+    info_means = [k for k in (records[0] if records else {}) if k.startswith("mean_")]
+    second = "goal_steps" if goal else (info_means[0] if info_means else None)
+    fig, axes = plt.subplots(1, 1 if second is None else 2, figsize=(4.5 if second is None else 9, 3.4),
+                             squeeze=False)
+    axes[0, 0].plot(episodes, [r["return"] for r in records], marker="o")
+    axes[0, 0].set(xlabel="episode", ylabel="return", title="episodic return")
+    if second is not None:
+        axes[0, 1].plot(episodes, [r[second] for r in records], marker="o", color="tab:green")
+        labels = (("steps in goal region", "goal steps") if second == "goal_steps"
+                  else (second, f"{second.removeprefix('mean_')}, episode mean"))
+        axes[0, 1].set(xlabel="episode", ylabel=labels[0], title=labels[1])
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -85,7 +92,8 @@ def plot_run(run_dir: Path) -> list[Path]:
     if not (run_dir / "metrics.jsonl").exists():
         raise ValueError(f"{run_dir}: no metrics.jsonl; expected a run directory")
     records = read_records(run_dir)
-    written = [plot_learning(records, run_dir / "learning_curve.png", run_dir.name)]
+    goal = (read_summary(run_dir) or {}).get("goal", True)  # summaries written before the key: as then, with goal steps
+    written = [plot_learning(records, run_dir / "learning_curve.png", run_dir.name, goal)]
     map_files = sorted((run_dir / "maps").glob("ep*.npz"))
     if not map_files:
         return written

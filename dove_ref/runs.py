@@ -139,14 +139,14 @@ def _progress(phase: str, done: int, total: int) -> None:
 
 def summarize(task: Task, variant: str, cfg: Config, records: list[dict], seconds: float,
               stopped: str | None = None) -> dict:
-    """summary.json: first_reward_episode (first with any goal step, or None), returns, goal_steps, the
-    seconds of every session of the run, and `stopped`: None, or the DivergenceError that ended the run (a
-    stopped run counts as finished: run again, it would diverge again, bit for bit)."""
-    goal = [r["goal_steps"] for r in records]
+    """summary.json: whether the task has a goal region, first_reward_episode (first with any goal step, or
+    None), returns, goal_steps, the seconds of every session of the run, and `stopped`: None, or the
+    DivergenceError that ended the run (a stopped run counts as finished: run again, it would diverge again,
+    bit for bit)."""
     return {
-        "task": task.name, "env_id": task.env_id, "variant": variant, "seed": cfg.seed, "episodes": len(records),
-        "first_reward_episode": first_reward_episode(records),
-        "returns": [r["return"] for r in records], "goal_steps": goal, "seconds": seconds,
+        "task": task.name, "env_id": task.env_id, "goal": task.goal, "variant": variant, "seed": cfg.seed,
+        "episodes": len(records), "first_reward_episode": first_reward_episode(records),
+        "returns": [r["return"] for r in records], "goal_steps": [r["goal_steps"] for r in records], "seconds": seconds,
         "finished": len(records) >= cfg.K or stopped is not None, "stopped": stopped,
     }
 

@@ -17,7 +17,7 @@ from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
 from dove_ref.runs import VARIANTS, default_run_dir, keep_freed_memory, main, outcome, run, variant_config
 from dove_ref.sweep import sweep
-from dove_ref.tasks import TASKS, Task
+from dove_ref.tasks import TASKS, Task, get_task
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {"B": 2, "model_steps": 3, "batch_size": 8, "model_batch_size": 32, "model_hidden": (8,),
@@ -571,6 +571,24 @@ def test_plot_draws_the_maps_and_the_learning_curve(tmp_path):
     main(tiny_task(), [*tiny_argv(tmp_path), "--plot"])
     for name in ("fig1_reward", "fig1_value", "fig1_policy", "learning_curve"):
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+def test_the_learning_curve_sets_the_return_beside_goal_steps_or_else_an_info_mean(tmp_path, monkeypatch):
+    """The second panel is the goal steps of a task with a goal, the hopper's mean_x_velocity, or none for an env id
+    without either. Skipped without matplotlib."""
+    pytest.importorskip("matplotlib")
+    from matplotlib.figure import Figure
+
+    drawn = []  # each figure's y labels, in the order they are saved
+    monkeypatch.setattr(Figure, "savefig", lambda fig, *_, **__: drawn.append([a.get_ylabel() for a in fig.axes]))
+    hopper = dataclasses.replace(TASKS["hopper"], config=Config(K=1, N=5, **TINY))
+    env_id = dataclasses.replace(get_task("Pendulum-v1"), config=Config(K=1, **TINY))
+    runs = ((tiny_task(), "pendulum"), (hopper, "hopper"), (env_id, "env_id"))
+    for task, name in runs:
+        main(task, [*tiny_argv(tmp_path / name), "--plot"])
+        assert json.loads((tmp_path / name / "summary.json").read_text())["goal"] is task.goal
+    learning = [labels for labels in drawn if labels[0] == "return"]
+    assert learning == [["return", "steps in goal region"], ["return", "mean_x_velocity"], ["return"]]
 
 
 def test_a_task_without_a_goal_does_not_report_reward_finding(tmp_path, capsys):
