@@ -20,7 +20,8 @@ from hypothesis import strategies as st
 
 from dove_ref import DOVE, Config, blocks
 from dove_ref.memory import initial_states
-from dove_ref.mlp import ACTIVATIONS, MLPCache, Params, init_mlp
+from dove_ref.mlp import ACTIVATIONS, MLPCache, Params, activation_names, init_mlp, n_layers
+from dove_ref.normalizer import normalize_forward
 
 HIDDEN_ACTIVATIONS = sorted(ACTIVATIONS)
 OUTPUT_ACTIVATIONS = ["identity", "tanh"]
@@ -112,6 +113,21 @@ class KinkWatch:
 
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def reference_forward(params, x):
+    """mlp.forward as the whole-array expressions of its module docstring (no blocks, no threads): y, and the
+    cache (each layer's input, each layer's pre-activation z, the output activation's value)."""
+    hidden, output = activation_names(params)
+    k = n_layers(params) - 1
+    h = normalize_forward(x, params["in_mean"], params["in_std"])
+    inputs, pre = [], []
+    for i in range(k + 1):
+        inputs.append(h)
+        z = h @ params[f"W{i}"] + params[f"b{i}"]
+        pre.append(z)
+        h = ACTIVATIONS[output if i == k else hidden].f(z)
+    return params["out_mean"] + params["out_std"] * h, (inputs, pre, h)
 
 
 def load_example(name: str) -> ModuleType:

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from dove_ref import blocks, mlp
-from dove_ref.normalizer import normalize_backward, normalize_forward
+from dove_ref.normalizer import normalize_backward
 from dove_ref.sweep import THREAD_VARS
-from tests.builders import EXAMPLES, elementwise_threads, load_example
+from tests.builders import EXAMPLES, elementwise_threads, load_example, reference_forward
 
 TIMING_KEYS = {"size", "median_s", "min_s", "max_s", "spread", "times_s"}
 
@@ -209,20 +209,6 @@ def test_flop_count_of_one_layer():
 
 
 # --- the fast path is bit-for-bit the definitions ------------------------------------------------------
-
-
-def reference_forward(params, x):
-    """mlp.forward as the whole-array expressions of the module docstring (no blocks, no threads)."""
-    hidden, output = mlp.activation_names(params)
-    k = mlp.n_layers(params) - 1
-    h = normalize_forward(x, params["in_mean"], params["in_std"])
-    inputs, pre = [], []
-    for i in range(k + 1):
-        inputs.append(h)
-        z = h @ params[f"W{i}"] + params[f"b{i}"]
-        pre.append(z)
-        h = mlp.ACTIVATIONS[output if i == k else hidden].f(z)
-    return params["out_mean"] + params["out_std"] * h, (inputs, pre, h)
 
 
 def reference_backward(params, cache, dy):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 from dove_ref.ensemble import model_loss, model_step, model_step_backward, model_step_input_backward
@@ -20,7 +20,16 @@ from dove_ref.mlp import forward, trainable_keys
 from dove_ref.networks import squash_penalty
 from dove_ref.rollout import ucb_backward, ucb_forward, ucb_rollout, ucb_rollout_backward
 from dove_ref.value import value_loss
-from tests.builders import HIDDEN_ACTIVATIONS, KinkWatch, dims, hidden_sizes, random_mlp, random_networks, seeds
+from tests.builders import (
+    HIDDEN_ACTIVATIONS,
+    KinkWatch,
+    dims,
+    hidden_sizes,
+    random_mlp,
+    random_networks,
+    reference_forward,
+    seeds,
+)
 from tests.gradcheck import (
     FD_RESOLUTION,
     H4,
@@ -143,14 +152,16 @@ def test_value_loss_value_and_gradients(seed, n, hidden, act, B):
 
 @given(seed=seeds, n=dims, m=dims, hidden=hidden_sizes, act=activations, B=batches,
        weight=st.floats(1e-3, 10.0))
+@example(seed=133, n=1, m=2, hidden=(2,), act="identity", B=2, weight=1.0)  # saturated: P = 49.5
 def test_squash_penalty_value_and_gradients(seed, n, m, hidden, act, B, weight):
     rng = np.random.default_rng(seed)
     policy = random_mlp(rng, (n, *hidden, m), act, output_activation="tanh")
     s0 = rng.standard_normal((B, n))
     penalty, grads = squash_penalty(policy, s0, weight)
-    # z from the policy's own output: y = out_mean + out_std tanh(z)
-    z = np.arctanh((forward(policy, s0)[0] - policy["out_mean"]) / policy["out_std"])
-    np.testing.assert_allclose(penalty, weight * np.mean(z**2), rtol=1e-8)
+    # z, the last layer's pre-activation, from the whole-array definition (arctanh of the output loses z's digits
+    # where tanh saturates: 3.8e-7 of P in one thorough-profile example, with P = 49.5)
+    z = reference_forward(policy, s0)[1][1][-1]
+    np.testing.assert_allclose(penalty, weight * np.mean(z**2), rtol=1e-12)
 
     check_scalar_gradients(rng, policy, s0, act, lambda p: squash_penalty(p, s0, weight)[0], penalty, grads,
                            "squash penalty")
