@@ -6,7 +6,8 @@ which the benchmark's PyTorch step uses too. It uses none of dove_ref's mathemat
 only makes the cases (`random_case`), the reference outputs (`evaluate`) and measures the errors
 (`discrepancies`, `compare`).
 
-    python examples/torch_oracle.py          # prints the largest relative error per key and case
+    python examples/torch_oracle.py                       # prints the largest relative error per key and case
+    python examples/torch_oracle.py tests/golden/*.npz    # and each golden file, against its stored outputs
 
 Exits 1 if any key of any case is off by more than 1e-10 relative (or missing, or of a wrong shape or
 dtype). Needs `pip install torch`; torch is not a dependency of dove-ref.
@@ -16,11 +17,12 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 from torch_dove import Net, squash_penalty, torch, ucb_rollout  # it exits with the install command without torch
 
-from dove_ref import oracle
+from dove_ref import oracle, oracle_files
 
 RTOL = 1e-10
 """Largest accepted relative error (max |torch - numpy| / max |numpy| per key)."""
@@ -106,34 +108,40 @@ def _key_order(key: str) -> tuple[int, int, str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    del argv  # no options
-    names = [f"case {c['seed']}" for c in CASES]
+    """Check CASES, and each golden file in argv (`python -m dove_ref.oracle golden DIR` writes them) against the
+    outputs stored in it; print the table, return 1 if any key is off by more than RTOL."""
+    checks = [(f"case {c['seed']}", ", ".join(f"{k}={v}" for k, v in c.items() if k != "seed"),
+               *_with_outputs(oracle.random_case(**c))) for c in CASES]
+    checks += [(Path(path).stem, f"{path}, its stored outputs", *oracle_files.load(path)) for path in argv or []]
     table: dict[str, dict[str, float]] = {}
     failures = []
-    for name, kwargs in zip(names, CASES):
-        case = oracle.random_case(**kwargs)
-        expected, actual = oracle.evaluate(case), torch_evaluate(case)
+    for name, what, case, expected in checks:
+        actual = torch_evaluate(case)
         for key, row in oracle.discrepancies(expected, actual).items():
             table.setdefault(key, {})[name] = row.max_rel
         try:
             oracle.compare(expected, actual, rtol=RTOL)
         except AssertionError as err:
-            failures.append(f"{name} {kwargs}:\n{err}")
-    for name, kwargs in zip(names, CASES):
-        sizes = ", ".join(f"{k}={v}" for k, v in kwargs.items() if k != "seed")
-        print(f"{name}: {sizes}")
+            failures.append(f"{name} ({what}):\n{err}")
+    names = [name for name, *_ in checks]
+    for name, what, *_ in checks:
+        print(f"{name}: {what}")
     print(f"\nlargest relative error per key (max |torch - numpy| / max |numpy|), torch {torch.__version__}\n")
     width = max(len(key) for key in table)
-    print(f"{'key':<{width}}  " + "  ".join(f"{n:>9}" for n in names) + f"  {'max':>9}")
+    print(f"{'key':<{width}}  " + "  ".join(f"{n:>12}" for n in names) + f"  {'max':>9}")
     for key, errors in sorted(table.items(), key=lambda item: _key_order(item[0])):
-        cells = [f"{errors[n]:9.1e}" if n in errors else f"{'-':>9}" for n in names]
+        cells = [f"{errors[n]:12.1e}" if n in errors else f"{'-':>12}" for n in names]
         print(f"{key:<{width}}  " + "  ".join(cells) + f"  {max(errors.values()):9.1e}")
     worst = max(max(errors.values()) for errors in table.values())
     if failures:
         print(f"\nFAIL (tolerance {RTOL:g}):\n\n" + "\n\n".join(failures))
         return 1
-    print(f"\nOK: every key of {len(CASES)} cases within {RTOL:g} (worst {worst:.1e})")
+    print(f"\nOK: every key of {len(checks)} cases within {RTOL:g} (worst {worst:.1e})")
     return 0
+
+
+def _with_outputs(case: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    return case, oracle.evaluate(case)
 
 
 if __name__ == "__main__":

@@ -836,7 +836,9 @@ def test_torch_implementation_agrees(capsys):
         import torch  # noqa: F401
     except ImportError as err:
         pytest.skip(f"torch is not installed: examples/torch_oracle.py needs it (pip install torch) ({err})")
-    status = load_example("torch_oracle").main([])
+    golden = sorted(GOLDEN.glob("*.npz"))
+    status = load_example("torch_oracle").main([str(path) for path in golden])
     printed = capsys.readouterr().out
     assert status == 0, printed
-    assert "OK: every key" in printed and "dJ/policy/W0" in printed
+    assert f"OK: every key of {4 + len(golden)} cases" in printed and "dJ/policy/W0" in printed
+    assert all(f"{path.stem}: {path}, its stored outputs" in printed for path in golden) and len(golden) == 4
