@@ -6,14 +6,14 @@ import shutil
 import numpy as np
 import pytest
 from dove_envs import sparse_mountain_car as car
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 import dove_ref.rollout
 from dove_ref.runs import run
 from dove_ref.tasks import TASKS
 from tests.builders import load_example, seeds
-from tests.gradcheck import RTOL, assert_grad_close, numerical_vjp
+from tests.gradcheck import H4, RTOL, assert_grad_close, fd_scale_floor, numerical_vjp
 from tests.test_runs import records, tiny_task
 
 
@@ -36,9 +36,10 @@ def test_the_exact_step_is_the_envs_step_to_float32_rounding():
 
 
 @given(seed=seeds, M=st.integers(1, 3), B=st.integers(1, 6))
+@example(seed=15878, M=1, B=1)  # da = -4.5e-5 against a pairing of order 1: 1.8e-6 off with h = 1e-6, two points
 def test_the_exact_step_vjp_matches_central_differences_where_no_clip_applies(seed, M, B):
     rng = np.random.default_rng(seed)
-    # |v + 0.0015 a - 0.0025 cos 3x| < 0.054 and -1.154 < x' < 0.354: no clip, no wall, no goal in reach of h
+    # |v + 0.0015 a - 0.0025 cos 3x| < 0.054 and -1.154 < x' < 0.354: no clip, no wall, no goal within 2 H4
     s = np.stack([rng.uniform(-1.1, 0.3, (M, B)), rng.uniform(-0.05, 0.05, (M, B))], -1)
     a = rng.uniform(-0.95, 0.95, (M, B, 1))
     ds, dr = rng.standard_normal((M, B, 2)), rng.standard_normal((M, B))
@@ -48,9 +49,12 @@ def test_the_exact_step_vjp_matches_central_differences_where_no_clip_applies(se
         s_next, r, _ = step(None, s_, a_)
         return np.sum(s_next * ds) + np.sum(r * dr)
 
-    d_s, d_a = exact().exact_step_input_backward(None, step(None, s, a)[2], ds, dr)
-    assert_grad_close(d_s, numerical_vjp(lambda x: pairing(x, a), s, np.array(1.0)), "exact step ds", RTOL)
-    assert_grad_close(d_a, numerical_vjp(lambda x: pairing(s, x), a, np.array(1.0)), "exact step da", RTOL)
+    s_next, r, cache = step(None, s, a)
+    d_s, d_a = exact().exact_step_input_backward(None, cache, ds, dr)
+    floor = fd_scale_floor(ds, s_next) + fd_scale_floor(dr, r)  # what the stencil resolves of a pairing this size
+    for name, analytic, vary in (("ds", d_s, lambda x: pairing(x, a)), ("da", d_a, lambda x: pairing(s, x))):
+        numeric = numerical_vjp(vary, s if name == "ds" else a, np.array(1.0), h=H4, order=4)
+        assert_grad_close(analytic, numeric, f"exact step {name}", RTOL, scale_floor=floor)
 
 
 def test_the_exact_step_vjp_is_zero_through_a_clip_that_applied():
