@@ -179,6 +179,12 @@ def require_ray():
     return ray
 
 
+def default_metrics(task: Task) -> list[str]:
+    """The sweep's tables without --metric: return, and goal_steps if the task has a goal region, else the
+    episode means of its info entries (mean_<key>)."""
+    return ["return", "goal_steps"] if task.goal else ["return", *(f"mean_{key}" for key in task.info_keys)]
+
+
 def check_metrics(task_name: str, metrics: list[str]) -> None:
     """ValueError unless every metric is a key of the task's run records (agent.record_keys)."""
     keys = record_keys(get_task(task_name).info_keys)
@@ -237,9 +243,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=positive_int, help="parallel processes, >= 1 (default: all cores)")
     parser.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('auto', 'local' or host:port)")
     parser.add_argument("--out", type=Path, help="sweep directory (default runs/sweep-<task>)")
-    parser.add_argument("--metric", nargs="+", default=["return", "goal_steps"],
-                        help="record keys to tabulate (and plot) per run, e.g. mean_x_velocity for the hopper "
-                             "(default return goal_steps)")
+    parser.add_argument("--metric", nargs="+",
+                        help="record keys to tabulate (and plot) per run, e.g. mean_healthy for the hopper "
+                             "(default: return and goal_steps for a task with a goal region; return and the task's "
+                             "info means otherwise, the hopper's mean_x_velocity and mean_healthy)")
     parser.add_argument("--plot", action="store_true",
                         help="draw learning curves of this command's runs (needs the 'plot' extra)")
     return parser
@@ -254,6 +261,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         overrides = parse_overrides(task, args.set)
         if args.episodes is not None:
             overrides["K"] = args.episodes
+        if args.metric is None:
+            args.metric = default_metrics(task)
         plan(args.task, args.variants, args.seeds, out, overrides)  # sweep() plans again; this is for the message
         check_metrics(args.task, args.metric)
         task.check_env(run_config(args.task, args.variants[0], args.seeds[0], overrides))

@@ -11,8 +11,8 @@ import pytest
 from gymnasium import spaces
 
 from dove_ref import Config
+from dove_ref.sweep import default_metrics, plan
 from dove_ref.sweep import main as sweep_main
-from dove_ref.sweep import plan
 from dove_ref.tasks import TASKS, Task, get_task
 from tests.builders import load_example
 from tests.test_runs import ROOT, TINY
@@ -136,6 +136,8 @@ def test_a_sweep_runs_an_env_id_and_refuses_one_it_cannot_run(tmp_path, monkeypa
                             *SET])
     assert [(s["task"], s["variant"], s["episodes"]) for s in summaries] == [("Pendulum-v1", "dve", 1)]
     assert (tmp_path / "runs" / "sweep-Pendulum-v1" / "dve-seed0" / "summary.json").exists()
+    printed = capsys.readouterr().out  # no goal region: a table of returns, none of goal steps
+    assert "| variant | seed | return per episode |" in printed and "goal_steps" not in printed
     with pytest.raises(SystemExit):
         sweep_main(["CartPole-v1", "--out", str(tmp_path / "cartpole")])
     assert "CartPole-v1: action_space: DOVE needs a gymnasium.spaces.Box" in capsys.readouterr().err
@@ -148,3 +150,9 @@ def test_a_baseline_runs_on_an_env_id():
     """Pendulum-v1 starts at a random angle (seeded by the reset), so even holding still costs: each return < 0."""
     returns = load_example("random_baseline").baseline_returns("Pendulum-v1", 2, 0, "still")
     assert len(returns) == 2 and all(r < 0 for r in returns) and returns[0] != returns[1]
+
+
+def test_a_sweep_tabulates_goal_steps_only_for_a_task_with_a_goal_region():
+    assert default_metrics(TASKS["sparse_mountain_car"]) == ["return", "goal_steps"]
+    assert default_metrics(TASKS["hopper"]) == ["return", "mean_x_velocity", "mean_healthy"]
+    assert default_metrics(get_task("Pendulum-v1")) == ["return"]
