@@ -161,9 +161,10 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
                                  initializer=_init_worker, initargs=(os.getpid(),)) as pool:
+            task = get_task(task_name)
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
-                print(f"# done {v} seed {s}: {outcome(get_task(task_name), summary)}{stopped}", flush=True)
+                print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     summaries = [read_summary(d) for _, _, d, _ in jobs]
     write_json(out / "summary.json", summaries)

@@ -110,8 +110,11 @@ def _key_order(key: str) -> tuple[int, int, str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Check CASES, and each golden file in argv (`python -m dove_ref.oracle golden DIR` writes them) against the
     outputs stored in it; print the table, return 1 if any key is off by more than RTOL."""
-    checks = [(f"case {c['seed']}", ", ".join(f"{k}={v}" for k, v in c.items() if k != "seed"),
-               *_with_outputs(oracle.random_case(**c))) for c in CASES]
+    checks = []  # (name, what it is, case, expected outputs)
+    for kwargs in CASES:
+        case = oracle.random_case(**kwargs)
+        sizes = ", ".join(f"{k}={v}" for k, v in kwargs.items() if k != "seed")
+        checks.append((f"case {kwargs['seed']}", sizes, case, oracle.evaluate(case)))
     checks += [(Path(path).stem, f"{path}, its stored outputs", *oracle_files.load(path)) for path in argv or []]
     table: dict[str, dict[str, float]] = {}
     failures = []
@@ -138,10 +141,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     print(f"\nOK: every key of {len(checks)} cases within {RTOL:g} (worst {worst:.1e})")
     return 0
-
-
-def _with_outputs(case: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    return case, oracle.evaluate(case)
 
 
 if __name__ == "__main__":

@@ -15,12 +15,8 @@ from dove_ref.sweep import default_metrics, plan
 from dove_ref.sweep import main as sweep_main
 from dove_ref.tasks import TASKS, Task, get_task
 from tests.builders import load_example
-from tests.test_runs import ROOT, TINY
+from tests.test_runs import ROOT, tiny_flags
 from tests.test_sweep import SET
-
-TINY_FLAGS = [flag for k, v in TINY.items() for flag in (f"--{k}", ",".join(map(str, v)) if isinstance(v, tuple)
-                                                           else str(v))]
-"""TINY as a run script's flags."""
 
 
 class ActionEnv(gymnasium.Env):
@@ -109,7 +105,7 @@ def test_check_env_refuses_what_dove_cannot_drive_and_passes_what_it_can(registe
 
 def test_the_any_env_script_runs_an_env_id_into_its_default_directory(tmp_path):
     script = str(ROOT / "examples" / "any_env.py")
-    done = subprocess.run([sys.executable, script, "Pendulum-v1", "--episodes", "1", *TINY_FLAGS],
+    done = subprocess.run([sys.executable, script, "Pendulum-v1", "--episodes", "1", *tiny_flags()],
                           capture_output=True, text=True, check=True, cwd=tmp_path)
     summary = json.loads((tmp_path / "runs" / "Pendulum-v1-dove-seed0" / "summary.json").read_text())
     assert (summary["task"], summary["env_id"], summary["episodes"]) == ("Pendulum-v1", "Pendulum-v1", 1)

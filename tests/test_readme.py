@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from dove_ref.config import Config, field_docs
+from tests.test_runs import TINY
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
 
@@ -33,9 +34,8 @@ def test_the_library_example_runs_as_written(capsys):
     """The README's Python example, with a tiny Config in place of Config(seed=0) so that it runs in a second."""
     block = re.search(r"In Python, on any gymnasium env.*?```python\n(.*?)```", README, re.S).group(1)
     assert "Config(seed=0)" in block
-    tiny = "Config(seed=0, B=2, model_steps=3, batch_size=8, model_hidden=(8,), policy_hidden=(8,), value_hidden=(8,))"
-    namespace: dict = {}
-    exec(block.replace("Config(seed=0)", tiny), namespace)
+    namespace: dict = {"TINY": TINY}
+    exec(block.replace("Config(seed=0)", "Config(seed=0, **TINY)"), namespace)
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == ["1", "2", "3"]
     action = namespace["action"]

@@ -263,11 +263,16 @@ def test_elementwise_threads_give_the_same_run_bit_for_bit(tmp_path, capsys):
     assert without_time(records(tmp_path / "threads1")) == without_time(records(tmp_path / "threads2"))
 
 
-def tiny_argv(out: Path, episodes: int = 1) -> list[str]:
-    """The run scripts' flags for a tiny run of `episodes` into `out`."""
+def tiny_flags() -> list[str]:
+    """TINY as the run scripts' flags."""
     widths = [f"--{k}={','.join(map(str, v))}" for k, v in TINY.items() if isinstance(v, tuple)]
     numbers = [f"--{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
-    return ["--episodes", str(episodes), *widths, *numbers, "--out", str(out), "--quiet"]
+    return [*widths, *numbers]
+
+
+def tiny_argv(out: Path, episodes: int = 1) -> list[str]:
+    """The run scripts' flags for a tiny run of `episodes` into `out`."""
+    return ["--episodes", str(episodes), *tiny_flags(), "--out", str(out), "--quiet"]
 
 
 def test_a_fresh_run_refuses_a_directory_with_a_run_and_overwrite_replaces_that_run_only(tmp_path, capsys):
