@@ -32,6 +32,16 @@ def write_json(path: Path, data: object) -> None:
     os.replace(tmp, path)
 
 
+def make_dir(path: Path) -> None:
+    """Make the directory path (and its parents), or ValueError saying why it cannot be made: a run or a
+    sweep checks this before it trains, instead of failing in its first write."""
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"{path}: cannot make this directory ({err.strerror}); give an --out that can be "
+                         "written") from err
+
+
 def read_config(run_dir: Path) -> Config | None:
     """The Config in run_dir/config.json, or None if there is none."""
     path = Path(run_dir) / "config.json"

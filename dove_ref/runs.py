@@ -35,6 +35,7 @@ from dove_ref.run_files import (
     check_run_dir,
     clear_run,
     first_reward_episode,
+    make_dir,
     read_records,
     read_summary,
     run_metric,
@@ -157,10 +158,10 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
 
     `resume` continues the run in `out` (ValueError if it has no checkpoint, is another task's or another
     Config's but for K, or has more than cfg.K episodes); otherwise `out` must hold no run, or `overwrite`
-    removes the one there first (run_files.check_run_dir)."""
+    removes the one there first (run_files.check_run_dir). ValueError too if `out` cannot be made."""
     check_run_dir(task.name, cfg, out, resume=resume, overwrite=overwrite)
+    make_dir(out)
     env = task.make_env()
-    out.mkdir(parents=True, exist_ok=True)
     metrics_path, checkpoint_path = out / "metrics.jsonl", out / "checkpoint.npz"
     records: list[dict] = []
     earlier = 0.0  # seconds of the run's earlier sessions
@@ -252,6 +253,7 @@ def main(task: Task, argv: list[str] | None = None) -> dict:
         out = args.out or default_run_dir(task, args.variant, cfg)
         check_run_dir(task.name, cfg, out, resume=args.resume, overwrite=args.overwrite)
         task.check_env(cfg)
+        make_dir(out)
         if args.plot:
             from dove_ref.plots import require_matplotlib
 

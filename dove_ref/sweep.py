@@ -34,6 +34,7 @@ from dove_ref.flags import parse_field, positive_int, seed_int
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import (
     config_differences,
+    make_dir,
     read_config,
     read_summary,
     sweep_run_dir,
@@ -145,6 +146,7 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
     (also written to OUT/summary.json, which `plots.plot_sweep` draws)."""
     overrides = overrides or {}
     jobs = plan(task_name, variants, seeds, out, overrides)
+    make_dir(out)
     labels = {"run": "to run", "resume": "to resume", "skip": "finished, skipped"}
     for v, s, d, status in jobs:
         print(f"# {v} seed {s}: {labels[status]} ({d})", flush=True)
@@ -165,7 +167,6 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
                 print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)
-    out.mkdir(parents=True, exist_ok=True)
     summaries = [read_summary(d) for _, _, d, _ in jobs]
     write_json(out / "summary.json", summaries)
     return summaries
@@ -267,6 +268,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         plan(args.task, args.variants, args.seeds, out, overrides)  # sweep() plans again; this is for the message
         check_metrics(args.task, args.metric)
         task.check_env(run_config(args.task, args.variants[0], args.seeds[0], overrides))
+        make_dir(out)
         if args.ray is not None:
             require_ray()
         if args.plot:
@@ -275,7 +277,6 @@ def main(argv: list[str] | None = None) -> list[dict]:
             require_matplotlib()
     except (ValueError, ImportError) as err:
         parser.error(str(err))
-    out.mkdir(parents=True, exist_ok=True)
     summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
                       ray_address=args.ray)
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way

@@ -301,6 +301,18 @@ def test_resume_without_a_checkpoint_is_an_error_naming_the_directory(tmp_path, 
     assert not (tmp_path / "typo").exists()
 
 
+def test_an_out_that_cannot_be_made_is_an_error_before_any_training(tmp_path, capsys):
+    """A file where a directory must go: the script and `run` name the directory and the reason."""
+    (tmp_path / "file").write_text("not a directory")
+    out = tmp_path / "file" / "run"
+    with pytest.raises(SystemExit):
+        main(tiny_task(), tiny_argv(out))
+    assert f"{out}: cannot make this directory (Not a directory)" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="cannot make this directory"):
+        run(tiny_task(), tiny_task().config, out, quiet=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
 def test_a_run_that_diverged_in_its_first_episode_points_to_overwrite(tmp_path, capsys):
     """It has files but no checkpoint: neither --resume nor a fresh start may send the user to the other."""
     task = tiny_task()

@@ -210,6 +210,14 @@ def test_sweep_arguments_are_checked_before_any_worker_starts(flags, message, tm
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_sweep_out_that_cannot_be_made_is_an_error_before_any_worker_starts(tmp_path, capsys):
+    (tmp_path / "file").write_text("not a directory")
+    with pytest.raises(SystemExit):
+        main(small(tmp_path / "file" / "sweep"))
+    assert f"{tmp_path / 'file' / 'sweep'}: cannot make this directory" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
 def test_sweep_plot_without_matplotlib_fails_before_any_worker_starts(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises ImportError
     with pytest.raises(SystemExit):
