@@ -15,10 +15,11 @@ seed: the mean return over the episodes and over the last tenth of them, as the 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
-from dove_ref.flags import positive_int, seed_int
+from dove_ref.flags import parse_optional_int, positive_int, seed_int
 from dove_ref.tasks import TASKS, get_task
 
 POLICIES = ("random", "still", "hold")
@@ -41,8 +42,10 @@ def check_policy(task_name: str, policy: str) -> None:
         raise ValueError(f"policy hold: expected one of the hopper tasks {HOLD_TASKS}, got {task_name!r}")
 
 
-def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "random") -> list[float]:
-    """Returns of `episodes` episodes of the baseline `policy` (one of POLICIES) on the task's env."""
+def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "random",
+                     N: int | None = None) -> list[float]:
+    """Returns of `episodes` episodes of the baseline `policy` (one of POLICIES) on the task's env, each
+    ended by the env or after N steps (Config.N's bound; None: the env's own time limit only)."""
     check_policy(task_name, policy)
     env = get_task(task_name).make_env()
     env.action_space.seed(seed)
@@ -50,15 +53,15 @@ def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "ra
     returns = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed * 100_003 + episode)
-        total, done = 0.0, False
+        total, done, steps = 0.0, False, 0
         while not done:
             if policy == "hold":
                 action = hold_pose(obs).astype(env.action_space.dtype)
             else:
                 action = env.action_space.sample() if policy == "random" else centre
             obs, r, terminated, truncated, _ = env.step(action)
-            total += float(r)
-            done = terminated or truncated
+            total, steps = total + float(r), steps + 1
+            done = terminated or truncated or steps == N
         returns.append(total)
     env.close()
     return returns
@@ -72,15 +75,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--policy", choices=POLICIES, default="random",
                         help="random: uniform actions (default); still: the action Box's centre at every step; "
                              "hold (hopper tasks): joint PD torques that hold the initial pose")
+    parser.add_argument("--N", type=parse_optional_int, default=None,
+                        help="steps per episode at most, >= 1, as a run's --N (default none: the env's time limit)")
     args = parser.parse_args(argv)
     try:
         check_policy(args.task, args.policy)
         task = get_task(args.task)
-        task.check_env(task.config)  # MuJoCo's envs need the mujoco extra
+        task.check_env(dataclasses.replace(task.config, N=args.N))  # MuJoCo's envs need the mujoco extra
     except ValueError as error:
         parser.error(str(error))
     for seed in args.seeds:
-        returns = np.array(baseline_returns(args.task, args.episodes, seed, args.policy))
+        returns = np.array(baseline_returns(args.task, args.episodes, seed, args.policy, args.N))
         tail = returns[-max(1, len(returns) // 10):]
         print(f"task={args.task} policy={args.policy} seed={seed} episodes={len(returns)} "
               f"mean_return={returns.mean():.3f} mean_return_last_tenth={tail.mean():.3f}", flush=True)

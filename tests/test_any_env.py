@@ -148,6 +148,18 @@ def test_a_baseline_runs_on_an_env_id():
     assert len(returns) == 2 and all(r < 0 for r in returns) and returns[0] != returns[1]
 
 
+def test_a_baseline_of_an_env_without_a_time_limit_needs_n_and_stops_at_it(registered, capsys):
+    baseline = load_example("random_baseline")
+    one_step = baseline.baseline_returns("Pendulum-v1", 1, 0, "still", N=1)[0]  # first: without N's stop, the
+    assert 0 > one_step > baseline.baseline_returns("Pendulum-v1", 1, 0, "still")[0]  # endless env never returns
+    registered("DoveTestEndless-v0", spaces.Box(-1.0, 1.0, (1,)), None)
+    with pytest.raises(SystemExit):
+        baseline.main(["DoveTestEndless-v0", "--episodes", "1"])
+    assert "has no time limit" in capsys.readouterr().err
+    baseline.main(["DoveTestEndless-v0", "--episodes", "2", "--N", "3"])
+    assert "episodes=2 mean_return=0.000" in capsys.readouterr().out
+
+
 def test_a_sweep_tabulates_goal_steps_only_for_a_task_with_a_goal_region():
     assert default_metrics(TASKS["sparse_mountain_car"]) == ["return", "goal_steps"]
     assert default_metrics(TASKS["hopper"]) == ["return", "mean_x_velocity", "mean_healthy"]
