@@ -50,7 +50,7 @@ def adam_step(
     check_number(beta2, "adam beta2", 0.0, 1.0, open_high=True)
     check_number(eps, "adam eps", 0.0, np.inf, open_low=True, open_high=True)
     for k, g in grads.items():  # a broadcasting gradient would silently reshape its parameter
-        if k not in state.m or g.shape != params[k].shape:
+        if k not in state.m or getattr(g, "shape", None) != getattr(params.get(k), "shape", ()):
             raise ValueError(f"adam_step: gradient {k!r} of shape {getattr(g, 'shape', None)} does not match a "
                              f"trainable parameter (shape {getattr(params.get(k), 'shape', None)})")
     t = state.step + 1

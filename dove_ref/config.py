@@ -68,7 +68,7 @@ class Config:
     model_hidden: tuple[int, ...] = (128, 128)
     """Hidden widths of each particle's network g_i = {f_i, r_i}, eq. (1)."""
     model_activation: str = "swish"
-    """Hidden activation of the model networks."""
+    """Hidden activation of the model networks g_i, eq. (1)."""
     model_lr: float = 1e-3
     """Adam learning rate for eq. (1)."""
     model_steps: int = 300
@@ -76,22 +76,23 @@ class Config:
     model_batch_size: int = 256
     """Minibatch size for eq. (1); each particle draws its own batch order."""
     input_std_floor: float = 0.1
-    """Model input normalisation: std >= input_std_floor * scale (observation scale, action half-range)."""
+    """Model input normalisation in eq. (1): std >= input_std_floor * scale (observation scale, action
+    half-range)."""
     target_std_floor: float = 0.05
-    """Model target normalisation of s' - s: std >= target_std_floor * observation scale."""
+    """Model target normalisation of s' - s in eq. (1): std >= target_std_floor * observation scale."""
     reward_std_floor: float = 1.0
-    """Model target normalisation of r: std >= reward_std_floor. It sets the scale at which particles
+    """Model target normalisation of r in eq. (1): std >= reward_std_floor. It sets the scale at which particles
     disagree about rewards where there is no data: our prior that unexplored rewards are of order 1."""
     # --- Policy and optimistic value function, eq. (6) -------------------------------------------------
     policy_hidden: tuple[int, ...] = (64, 64)
-    """Hidden widths of the deterministic policy pi_theta."""
+    """Hidden widths of the deterministic policy pi_theta of eqs. (2) and (6)."""
     policy_activation: str = "tanh"
-    """Hidden activation of the policy (its output is tanh-squashed into the action box)."""
+    """Hidden activation of the policy pi_theta, eq. (2) (its output is tanh-squashed into the action box)."""
     policy_lr: float = 3e-3
     """Adam learning rate for max_theta eta_UCB, eq. (6). Ours: on Pendulum-v1 with a model fitted to
     8,000 random transitions, 500 iterations at 1e-3 left the return at -1511; at 3e-3, -178 after 400."""
     policy_init_scale: float = 1e-4
-    """Scale of the policy's last-layer weights at init: the initial policy produces no visible motion
+    """Scale of the last-layer weights of pi_theta (eq. 2) at init: the initial policy produces no visible motion
     (actions within 1e-3 of the box centre), as in the paper's pendulum (section 7.1)."""
     squash_penalty: float = 0.01
     """Ours, not the paper's: the policy step ascends J - squash_penalty * mean(z^2) over s0, z the
@@ -103,9 +104,9 @@ class Config:
     applies). Off by default, the paper's rollout. On the car with beta 4 (seed 1, after episode 9) the
     unclipped particles reached x = -34 and |v| = 3.3 (Box: x in [-1.2, 0.6], |v| <= 0.07)."""
     value_hidden: tuple[int, ...] = (64, 64)
-    """Hidden widths of the optimistic value function V_nu."""
+    """Hidden widths of the optimistic value function V_nu of eqs. (3) and (6)."""
     value_activation: str = "tanh"
-    """Hidden activation of the value function."""
+    """Hidden activation of the value function V_nu, eqs. (3) and (6)."""
     value_lr: float = 3e-3
     """Adam learning rate for min_nu (eta_UCB - V_nu(s0))^2, eq. (6); at 1e-3 V lagged its targets."""
     value_steps: int = 1
@@ -121,7 +122,7 @@ class Config:
     Reacher-v5's task has 0.01: with 1, V and the policy can chase each other to full torque within one
     episode's training (README, "Reacher-v5")."""
     value_init_scale: float = 1e-2
-    """Scale of the value's last-layer weights at init (V starts near 0)."""
+    """Scale of the last-layer weights of V_nu (eqs. 3 and 6) at init: V starts near 0."""
     value_std_floor: float = 1.0
     """V's output scaling is refitted every episode to the mean and std of the UCB targets (eq. 6), with
     std >= value_std_floor, preserving V (value.rescale_value_output): values of any size learn alike."""
@@ -190,6 +191,7 @@ class Config:
             widths = getattr(self, name)
             if not isinstance(widths, tuple) or not all(is_int(w) and w >= 1 for w in widths):
                 raise ValueError(f"Config.{name}: expected a tuple of integers >= 1, got {widths!r}")
+            object.__setattr__(self, name, tuple(int(w) for w in widths))  # NumPy integers too, for JSON
         for name in ("model_activation", "policy_activation", "value_activation"):
             if not isinstance(getattr(self, name), str) or getattr(self, name) not in ACTIVATIONS:
                 raise ValueError(

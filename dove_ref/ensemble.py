@@ -33,16 +33,26 @@ class ModelStepCache(NamedTuple):
 
 def model_step(model: Params, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, ModelStepCache]:
     """One step of every particle: s (M, B, n), a (M, B, m) -> s_next (M, B, n), r (M, B)."""
-    y, cache = forward(model, np.concatenate([s, a], axis=-1))
+    y, cache = forward(model, _model_input(model, s, a))
     n = s.shape[-1]
     return s + y[..., :n], y[..., n], ModelStepCache(cache, n)
 
 
 def model_predict(model: Params, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """`model_step` without its cache (see `mlp.predict`): s_next (M, B, n), r (M, B)."""
-    y = predict(model, np.concatenate([s, a], axis=-1))
+    y = predict(model, _model_input(model, s, a))
     n = s.shape[-1]
     return s + y[..., :n], y[..., n]
+
+
+def _model_input(model: Params, s: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """[s, a] (M, B, n + m), after the checks that `forward` cannot make: matching batches, n + 1 outputs."""
+    if s.shape[:-1] != a.shape[:-1]:
+        raise ValueError(f"model step: expected s (M, B, n) and a (M, B, m) of one batch, got {s.shape}, {a.shape}")
+    if model["out_mean"].shape != (s.shape[-1] + 1,):
+        raise ValueError(f"model step: expected a model of {s.shape[-1] + 1} outputs [s' - s, r] for states of "
+                         f"size {s.shape[-1]}, got {model['out_mean'].shape[0]}")
+    return np.concatenate([s, a], axis=-1)
 
 
 def model_step_backward(

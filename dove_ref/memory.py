@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dove_ref.checks import as_f64, check_int, check_number, check_rng
+from dove_ref.checks import as_f64, check_int, check_number, check_rng, is_int
 
 
 class Memory(NamedTuple):
@@ -78,9 +78,14 @@ def initial_states(
     check_rng(rng, "initial_states rng")
     check_int(batch_size, "initial_states batch_size", 1)
     check_number(perturb_scale, "initial_states perturb_scale", 0.0, np.inf, open_high=True)
-    if not (np.all(np.asarray(floor) >= 0) and np.all(np.isfinite(floor)) and np.all(np.asarray(cap) > 0)):
+    n = memory.s.shape[1]
+    floor, cap = np.asarray(floor, dtype=np.float64), np.asarray(cap, dtype=np.float64)
+    if floor.shape not in ((), (n,)) or cap.shape not in ((), (n,)):
+        raise ValueError(f"initial_states: expected floor and cap of shape () or ({n},), got {floor.shape}, "
+                         f"{cap.shape}")
+    if not (np.all(floor >= 0) and np.all(np.isfinite(floor)) and np.all(cap > 0)):
         raise ValueError(f"initial_states: expected finite floors >= 0 and caps > 0 (inf: none), got {floor}, {cap}")
-    if not 0 <= unperturbed <= batch_size:
+    if not (is_int(unperturbed) and 0 <= unperturbed <= batch_size):
         raise ValueError(f"initial_states: unperturbed must be in [0, {batch_size}] rows, got {unperturbed}")
     idx = rng.integers(len(memory), size=batch_size)
     std = np.minimum(perturb_scale * np.maximum(memory.s.std(axis=0), floor), cap)

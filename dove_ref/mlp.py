@@ -30,7 +30,7 @@ import numpy as np
 
 from dove_ref.activations import ACTIVATIONS, Activation, Scratch
 from dove_ref.blocks import as_lrd, for_blocks
-from dove_ref.checks import check_int, check_number, check_rng
+from dove_ref.checks import as_f64, check_int, check_number, check_rng, is_int
 from dove_ref.normalizer import normalize_backward, normalize_forward
 
 Params = dict[str, np.ndarray]
@@ -87,7 +87,7 @@ def init_mlp(
     for name in (hidden_activation, output_activation):
         if name not in ACTIVATIONS:
             raise ValueError(f"unknown activation {name!r}; expected one of {sorted(ACTIVATIONS)}")
-    if len(sizes) < 2 or any(int(s) < 1 for s in sizes):
+    if len(sizes) < 2 or not all(is_int(s) and s >= 1 for s in sizes):
         raise ValueError(f"sizes: expected (d_in, ..., d_out) with every size >= 1, got {sizes}")
     lead = () if members is None else (members,)
     params: Params = {}
@@ -97,13 +97,20 @@ def init_mlp(
         params[f"W{i}"] = W * last_layer_scale if i == len(sizes) - 2 else W
         params[f"b{i}"] = np.zeros((*lead, 1, d_out) if members is not None else (d_out,))
     d_in, d_out = sizes[0], sizes[-1]
-    params["in_mean"] = np.zeros(d_in) if in_mean is None else np.asarray(in_mean, np.float64)
-    params["in_std"] = np.ones(d_in) if in_std is None else np.asarray(in_std, np.float64)
-    params["out_mean"] = np.zeros(d_out) if out_mean is None else np.asarray(out_mean, np.float64)
-    params["out_std"] = np.ones(d_out) if out_std is None else np.asarray(out_std, np.float64)
+    params["in_mean"] = _scaling(in_mean, 0.0, d_in, "in_mean")
+    params["in_std"] = _scaling(in_std, 1.0, d_in, "in_std")
+    params["out_mean"] = _scaling(out_mean, 0.0, d_out, "out_mean")
+    params["out_std"] = _scaling(out_std, 1.0, d_out, "out_std")
     params["hidden_activation"] = np.array(hidden_activation)
     params["output_activation"] = np.array(output_activation)
     return params
+
+
+def _scaling(x: np.ndarray | None, default: float, size: int, name: str) -> np.ndarray:
+    arr = np.full(size, default) if x is None else as_f64(x, f"init_mlp {name}", (size,))
+    if name.endswith("std") and not np.all(arr > 0):  # u = (x - mean) / std
+        raise ValueError(f"init_mlp {name}: expected entries > 0, got {arr}")
+    return arr
 
 
 def _check_input(params: Params, x: np.ndarray) -> None:
@@ -176,6 +183,9 @@ def input_backward(params: Params, cache: MLPCache, dy: np.ndarray) -> np.ndarra
 def _backward(
     params: Params, cache: MLPCache, dy: np.ndarray, *, param_grads: bool, input_grad: bool
 ) -> tuple[Params, np.ndarray | None]:
+    if getattr(dy, "shape", None) != cache.out.shape:  # a broadcasting dy would give wrong gradients silently
+        raise ValueError(f"mlp backward: expected dy of the output's shape {cache.out.shape}, got "
+                         f"{getattr(dy, 'shape', type(dy).__name__)}")
     hidden_name, output_name = activation_names(params)
     k = n_layers(params) - 1
     grads: Params = {}

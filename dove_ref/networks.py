@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dove_ref.checks import as_f64, check_rows
+from dove_ref.checks import as_f64, check_number, check_rows
 from dove_ref.config import Config
 from dove_ref.mlp import Params, forward, init_mlp, param_backward
 
@@ -28,6 +28,8 @@ def init_policy(
     rng: np.random.Generator, obs_scale: np.ndarray, centre: np.ndarray, half_range: np.ndarray, cfg: Config
 ) -> Params:
     """pi(s) = centre + half_range * tanh(...): with a tiny last layer it starts at the box centre."""
+    obs_scale = as_f64(obs_scale, "init_policy obs_scale", (None,))
+    centre = as_f64(centre, "init_policy centre", (None,))
     n, m = obs_scale.shape[0], centre.shape[0]
     return init_mlp(
         rng,
@@ -43,6 +45,7 @@ def init_policy(
 
 def init_value(rng: np.random.Generator, obs_scale: np.ndarray, cfg: Config) -> Params:
     """V(s) = network(s / obs_scale), starting near 0 (its output scaling is refitted every episode)."""
+    obs_scale = as_f64(obs_scale, "init_value obs_scale", (None,))
     return init_mlp(
         rng,
         (obs_scale.shape[0], *cfg.value_hidden, 1),
@@ -58,6 +61,7 @@ def squash_penalty(policy: Params, s0: np.ndarray, weight: float) -> tuple[float
     Ours, not the paper's (Config.squash_penalty): the policy step ascends J - P, which keeps z where
     tanh still has a gradient.
     """
+    weight = check_number(weight, "squash_penalty weight", 0.0, np.inf, open_high=True)
     s0 = as_f64(s0, "squash_penalty s0")
     check_rows(s0, "squash_penalty s0")
     m = policy["out_mean"].shape[0]

@@ -2,7 +2,7 @@
 
 From initial states s0 (B, n), every particle i rolls out T steps under the deterministic policy:
 
-    s_{i,0} = s0,  a_{i,t} = pi(s_{i,t}),  (s_{i,t+1}, r_{i,t}) = g_i(s_{i,t}, a_{i,t})
+    s_{i,0} = s0,  a_{i,t} = pi(s_{i,t}),  s_{i,t+1} = s_{i,t} + d_{i,t},  (d_{i,t}, r_{i,t}) = g_i(s_{i,t}, a_{i,t})
     eta_i   = sum_{t<T} gamma^t r_{i,t} + gamma^T V(s_{i,T})                               (3)
     mu      = 1/M sum_i eta_i,   var = 1/M sum_i (eta_i - mu)^2                            (4)
     sigma   = sqrt(var + eps_sigma)       (eps_sigma > 0: the gradient exists at zero spread)
@@ -13,7 +13,7 @@ From initial states s0 (B, n), every particle i rolls out T steps under the dete
 Shapes: eta (M, B), mu/sigma/ucb (B,). The ensemble axis is first everywhere.
 
 Ours, not the paper's (Config.clip_rollout_states): with `state_box=(low, high)`, each predicted state
-is clipped to the box, s_{i,t+1} = clip(g_i(...), low, high), as the env clips its own states; its
+is clipped to the box, s_{i,t+1} = clip(s_{i,t} + d_{i,t}, low, high), as the env clips its own states; its
 derivative is 1 inside the box (bounds included) and 0 where a bound was applied.
 """
 
@@ -76,6 +76,10 @@ def ucb_backward(eta: np.ndarray, mu: np.ndarray, sigma: np.ndarray, beta: float
     d var / d eta_i = 2 (eta_i - mu) / M (the term through mu vanishes since sum_i (eta_i - mu) = 0),
     d sigma / d var = 1 / (2 sigma).
     """
+    if getattr(eta, "ndim", 0) != 2 or mu.shape != eta.shape[1:] or sigma.shape != eta.shape[1:]:
+        raise ValueError(f"ucb_backward: expected eta (M, B) and mu, sigma (B,), got {getattr(eta, 'shape', eta)}, "
+                         f"{getattr(mu, 'shape', mu)}, {getattr(sigma, 'shape', sigma)}")
+    d_ucb = as_f64(d_ucb, "ucb_backward d_ucb", eta.shape[1:])
     M = eta.shape[0]
     return d_ucb / M + (beta * d_ucb / sigma) * (eta - mu) / M
 
@@ -126,6 +130,9 @@ def _rollout(
     check_number(gamma, "gamma (eq. 3)", 0.0, 1.0, open_high=True)
     s0 = as_f64(s0, "initial states s0", (None, policy["W0"].shape[-2]))
     check_rows(s0, "initial states s0")
+    _check_networks(model, value, s0.shape[1])
+    if state_box is not None:
+        state_box = _check_box(state_box, s0.shape[1])
     M = model["W0"].shape[0]
     s = np.broadcast_to(s0, (M, *s0.shape))
     eta = np.zeros(s.shape[:2])
@@ -150,6 +157,29 @@ def _rollout(
     if keep_cache:
         cache = RolloutCache(tuple(policy_caches), tuple(model_caches), v_cache, gamma, beta, tuple(inside))
     return Rollout(eta, mu, sigma, ucb, float(ucb.mean()), v[..., 0]), cache
+
+
+def _check_networks(model: Params, value: Params, n: int) -> None:
+    # the shapes that `forward` cannot see: a model that is not stacked would broadcast its d_in axis as M
+    if model["W0"].ndim != 3:
+        raise ValueError(f"rollout model: expected M stacked particles, weights (M, d_in, d_out) (init_mlp(..., "
+                         f"members=M)), got W0 of shape {model['W0'].shape}")
+    if model["out_mean"].shape != (n + 1,):
+        raise ValueError(f"rollout model: expected {n + 1} outputs [s' - s, r] for states of size {n}, got "
+                         f"{model['out_mean'].shape[0]}")
+    if value["out_mean"].shape != (1,):
+        raise ValueError(f"rollout value: expected V with one output, got {value['out_mean'].shape[0]}")
+
+
+def _check_box(state_box: StateBox, n: int) -> StateBox:
+    try:
+        low, high = (np.asarray(bound, dtype=np.float64) for bound in state_box)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"state_box: expected (low, high), two arrays (n,), got {state_box!r:.80}") from err
+    if low.shape != (n,) or high.shape != (n,) or not np.all(low <= high):  # also rejects NaN
+        raise ValueError(f"state_box: expected low <= high, each of shape ({n},) (entries may be -inf/inf), got "
+                         f"{low} and {high}")
+    return low, high
 
 
 def ucb_rollout_backward(

@@ -253,11 +253,11 @@ def main(task: Task, argv: list[str] | None = None) -> dict:
         out = args.out or default_run_dir(task, args.variant, cfg)
         check_run_dir(task.name, cfg, out, resume=args.resume, overwrite=args.overwrite)
         task.check_env(cfg)
-        make_dir(out)
         if args.plot:
             from dove_ref.plots import require_matplotlib
 
             require_matplotlib()
+        make_dir(out)  # last: a refused run makes no directory
     except (ValueError, ImportError) as err:
         parser.error(str(err))
     keep_freed_memory()

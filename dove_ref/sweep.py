@@ -268,13 +268,13 @@ def main(argv: list[str] | None = None) -> list[dict]:
         plan(args.task, args.variants, args.seeds, out, overrides)  # sweep() plans again; this is for the message
         check_metrics(args.task, args.metric)
         task.check_env(run_config(args.task, args.variants[0], args.seeds[0], overrides))
-        make_dir(out)
         if args.ray is not None:
             require_ray()
         if args.plot:
             from dove_ref.plots import require_matplotlib
 
             require_matplotlib()
+        make_dir(out)  # last: a refused run makes no directory
     except (ValueError, ImportError) as err:
         parser.error(str(err))
     summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,

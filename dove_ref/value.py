@@ -25,6 +25,8 @@ def value_loss(value: Params, s0: np.ndarray, target: np.ndarray) -> tuple[float
     check_rows(s0, "value_loss s0")
     target = as_f64(target, "value_loss target", s0.shape[:1])
     v, cache = forward(value, s0)
+    if v.shape[1] != 1:
+        raise ValueError(f"value_loss: expected V with one output, got {v.shape[1]}")
     resid = v[:, 0] - target
     B = s0.shape[0]
     grads = param_backward(value, cache, (2.0 * resid / B)[:, None])
@@ -78,7 +80,8 @@ def value_loop_gain(v0: np.ndarray, v_T: np.ndarray, discount: float, beta: floa
     the ratio of V at the rollouts' ends to V at their starts); above 1 the optimism feeds on itself and
     V grows geometrically, until the run diverges. A diagnostic of ours, not the paper's.
     """
-    if v0.ndim != 1 or v_T.ndim != 2 or v_T.shape[1] != v0.shape[0]:
+    v0, v_T = np.asarray(v0, dtype=np.float64), np.asarray(v_T, dtype=np.float64)  # no finiteness check: a
+    if v0.ndim != 1 or v_T.ndim != 2 or v_T.shape[1] != v0.shape[0]:  # diagnostic of a diverging run too
         raise ValueError(f"value_loop_gain: expected v0 (B,) and v_T (M, B), got {v0.shape}, {v_T.shape}")
     norm = float(v0 @ v0)
     if not norm > 0.0:

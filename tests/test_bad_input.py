@@ -303,3 +303,63 @@ def test_networks_take_a_generator_and_float64_arrays_only():
     with pytest.raises(ValueError, match="fit_model: expected 2 member_rngs, got 1"):
         ensemble.fit_model(model, adam.adam_init(model, mlp.trainable_keys(model)), mem, [rng], steps=1,
                            batch_size=2, lr=1e-3, input_floor=np.ones(3), target_floor=np.ones(3), adam={})
+
+
+def test_shapes_that_numpy_would_broadcast_are_refused_where_they_would_give_wrong_numbers():
+    """A review found each of these silent: an unstacked model read as M = d_in particles, a dy of (B, 1) for an
+    output of (B, 2) broadcast into the gradients, a (M, B) cotangent of the UCB returned as (M, B)."""
+    rng = np.random.default_rng(0)
+    policy, model, val = networks()
+    single = mlp.init_mlp(rng, (4, 8, 4), hidden_activation="swish")  # n + m = 4 inputs, n + 1 outputs, no M axis
+    with pytest.raises(ValueError, match=r"rollout model: expected M stacked particles, weights \(M, d_in, d_out\)"):
+        rollout.ucb_returns(policy, single, val, S0, **RULES)
+    two_outputs = mlp.init_mlp(rng, (3, 8, 2), hidden_activation="tanh")
+    with pytest.raises(ValueError, match="rollout value: expected V with one output, got 2"):
+        rollout.ucb_returns(policy, model, two_outputs, S0, **RULES)
+    with pytest.raises(ValueError, match="value_loss: expected V with one output, got 2"):
+        value.value_loss(two_outputs, S0, np.zeros(4))
+    _, cache = mlp.forward(two_outputs, S0)
+    for dy in (np.ones((4, 1)), np.ones((4, 3)), [[1.0, 1.0]] * 4):
+        with pytest.raises(ValueError, match=r"mlp backward: expected dy of the output's shape \(4, 2\)"):
+            mlp.backward(two_outputs, cache, dy)
+    eta = rng.normal(size=(2, 4))
+    mu, sigma, _ = rollout.ucb_forward(eta, 1.0, 1e-8)
+    with pytest.raises(ValueError, match=r"ucb_backward d_ucb: expected shape \(4,\), got \(2, 4\)"):
+        rollout.ucb_backward(eta, mu, sigma, 1.0, np.ones((2, 4)))
+    for box, match in [((np.ones(3), np.zeros(3)), "expected low <= high"),
+                       ((np.zeros(4), np.ones(4)), r"each of shape \(3,\)"),
+                       ((np.array([0.0, np.nan, 0.0]), np.ones(3)), "expected low <= high")]:
+        with pytest.raises(ValueError, match=rf"state_box: .*{match}"):
+            rollout.ucb_returns(policy, model, val, S0, **RULES, state_box=box)
+    s, a = np.zeros((2, 4, 3)), np.zeros((2, 5, 1))
+    with pytest.raises(ValueError, match=r"model step: expected s .* of one batch"):
+        ensemble.model_step(model, s, a)
+    with pytest.raises(ValueError, match="model step: expected a model of 3 outputs"):
+        ensemble.model_step(model, s[..., :2], np.zeros((2, 4, 2)))
+
+
+def test_weights_scalings_and_floors_are_checked_where_they_enter():
+    rng = np.random.default_rng(0)
+    policy, _, _ = networks()
+    for weight in (-1.0, np.nan, "0.1"):
+        with pytest.raises(ValueError, match=r"squash_penalty weight: expected a number in \[0, inf\)"):
+            squash_penalty(policy, S0, weight)
+    base = {"rng": rng, "sizes": (3, 4, 1), "hidden_activation": "tanh"}
+    for kw, match in [({"sizes": (3, 4.0, 1)}, "sizes: expected"),
+                      ({"in_std": np.zeros(3)}, "in_std: expected entries > 0"),
+                      ({"in_mean": np.zeros(4)}, r"in_mean: expected shape \(3,\)"),
+                      ({"out_std": [np.nan]}, "out_std: expected finite values")]:
+        with pytest.raises(ValueError, match=match):
+            mlp.init_mlp(**{**base, **kw})
+    with pytest.raises(ValueError, match=r"fit_normalizer: expected a floor of shape \(\) or \(3,\), got \(4,\)"):
+        normalizer.fit_normalizer(np.ones((2, 3)), np.ones(4))
+    mean, std = normalizer.fit_normalizer(np.ones((2, 3), np.float32), 0.1)
+    assert mean.dtype == std.dtype == np.float64
+    mem = memory.Memory.empty(2, 1).add(np.zeros((3, 2)), np.zeros((3, 1)), np.ones((3, 2)), np.zeros(3))
+    for kw, match in [({"floor": np.ones(3)}, r"floor and cap of shape \(\) or \(2,\)"),
+                      ({"floor": 0.1, "cap": np.ones(4)}, "floor and cap of shape"),
+                      ({"floor": 0.1, "unperturbed": 1.5}, r"unperturbed must be in \[0, 4\] rows, got 1.5")]:
+        with pytest.raises(ValueError, match=match):
+            memory.initial_states(mem, rng, 4, 1.0, **kw)
+    cfg = Config(model_hidden=(np.int64(8),))
+    assert type(cfg.model_hidden[0]) is int and cfg.to_dict()["model_hidden"] == [8]
