@@ -17,6 +17,10 @@ def _real_array(x: Any) -> np.ndarray:
     arr = np.asarray(x)
     if arr.dtype.kind not in "iufO":
         raise TypeError(f"dtype kind {arr.dtype.kind!r} (strings, bools, complex) is not a real number")
+    if not isinstance(x, np.ndarray) or arr.dtype.kind == "O":  # a list's bools become ints, its strings objects
+        for item in np.asarray(x, dtype=object).ravel():
+            if isinstance(item, (bool, np.bool_, str, bytes, complex, np.complexfloating)):
+                raise TypeError(f"{type(item).__name__} {item!r} is not a real number")
     return arr.astype(np.float64, copy=False)
 
 

@@ -248,6 +248,10 @@ def test_overflowing_ucb_targets_stop_the_run_as_a_divergence():
         (lambda: sparse_pendulum.SparsePendulumEnv().step(True), "expected a numeric action"),
         (lambda: sparse_pendulum.SparsePendulumEnv().step(np.array([1 + 1j])), "expected a numeric action"),
         (lambda: dove_envs.pendulum_dynamics([["3.0", "0"]], [["1.5"]]), "state .*expected a numeric array"),
+        # ... also inside a list, where NumPy makes a bool an int, or in an object array
+        (lambda: hopper.HopperEnv().step([True, 0, 0]), r"expected a numeric action .*bool True is not a real"),
+        (lambda: sparse_pendulum.SparsePendulumEnv().step(np.array(["1.5"], dtype=object)), "str '1.5' is not a"),
+        (lambda: dove_envs.pendulum_dynamics([[np.pi, True]], [[0.0]]), "state .*bool True is not a real number"),
         (lambda: dove_envs.mountain_car_goal(np.array([[0.5 + 5j, 0]])), "expected a numeric array"),
         (lambda: hopper.HopperEnv(healthy_z_range="12"), r"healthy_z_range must be a pair \(low, high\), got '12'"),
         (lambda: hopper.HopperEnv(healthy_z_range={0.5: 1, 2.0: 2}), "healthy_z_range must be a pair"),
