@@ -73,6 +73,17 @@ def parse_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
+def tolerance(text: str) -> float:
+    """A finite number >= 0 (the oracle's --rtol and --atol)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value < float("inf"):  # also NaN
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
 def positive_int(text: str) -> int:
     """An integer >= 1 (episodes, workers, threads)."""
     value = _digits(text)

@@ -141,6 +141,9 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
     """Raise ValueError naming every missing key, then every wrong dtype, non-finite entry, value out of its
     documented range (CASE_KEYS) and wrong shape of `case`. Keys outside CASE_KEYS are ignored (but a float
     one must be float64)."""
+    if not isinstance(case, Mapping):
+        raise ValueError(f"case: expected a mapping of key -> array (a dict, or an np.load of an .npz), got "
+                         f"{type(case).__name__}")
     problems = _missing(case)
     for key, value in case.items():
         problem = _value_problem(key, _kind(key), np.asarray(value))
@@ -233,8 +236,13 @@ def random_case(
     random gradient, moments and step >= 1.
     """
     for name, value in (("n", n), ("m", m), ("M", M), ("B", B), ("T", T), ("batch", batch)):
-        if not isinstance(value, (int, np.integer)) or value < 1:
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
             raise ValueError(f"random_case: expected {name} to be an integer >= 1, got {value!r}")
+    for name, widths in (("hidden", hidden), ("policy_hidden", policy_hidden), ("model_hidden", model_hidden),
+                         ("value_hidden", value_hidden)):
+        if widths is not None and not (isinstance(widths, tuple) and all(
+                isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 1 for w in widths)):
+            raise ValueError(f"random_case: expected {name} to be a tuple of integers >= 1, got {widths!r}")
     rng = np.random.default_rng(seed)
 
     def network(sizes: tuple[int, ...], act: str, out_act: str, members: int | None,

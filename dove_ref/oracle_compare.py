@@ -86,8 +86,13 @@ def compare(
     entry that is ~0 by cancellation does not fail on rounding). A non-finite entry of expected must be
     matched exactly: the same infinity, and NaN matches NaN; NaN or inf where a number is expected fails.
     The message is a table of the worst entry of each failing key, worst first, followed by missing keys
-    and shape and dtype mismatches by name. Keys of `actual` not in `expected` are ignored.
+    and shape and dtype mismatches by name. Keys of `actual` not in `expected` are ignored. ValueError unless
+    rtol and atol are finite numbers >= 0.
     """
+    for name, tol in (("rtol", rtol), ("atol", atol)):  # a NaN or negative one would fail every key, even equal ones
+        if not (isinstance(tol, (int, float, np.integer, np.floating)) and not isinstance(tol, bool)
+                and 0.0 <= tol < np.inf):
+            raise ValueError(f"compare: expected {name} to be a finite number >= 0, got {tol!r}")
     missing = [key for key in expected if key not in actual]
     shapes, dtypes = [], []
     for key, exp in expected.items():

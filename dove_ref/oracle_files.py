@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dove_ref.flags import parse_widths, positive_int, seed_int
+from dove_ref.flags import parse_widths, positive_int, seed_int, tolerance
 from dove_ref.mlp import ACTIVATIONS
 from dove_ref.oracle_compare import compare, discrepancies
 
@@ -119,11 +119,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = sub.add_parser("check", help="compare outputs saved by another implementation with a case's expected")
     p.add_argument("case", help="a file written by export")
     p.add_argument("theirs", help="an .npz holding the output keys (eta, mu, ..., dJ/s0, ...)")
-    p.add_argument("--rtol", type=float, default=1e-10)
-    p.add_argument("--atol", type=float, default=0.0)
+    p.add_argument("--rtol", type=tolerance, default=1e-10, help="a finite number >= 0 (default 1e-10)")
+    p.add_argument("--atol", type=tolerance, default=0.0, help="a finite number >= 0 (default 0)")
     p = sub.add_parser("verify", help="recompute exported files with this dove_ref and compare")
     p.add_argument("files", nargs="+")
-    p.add_argument("--rtol", type=float, default=1e-13)
+    p.add_argument("--rtol", type=tolerance, default=1e-13, help="a finite number >= 0 (default 1e-13)")
     p = sub.add_parser("golden", help="regenerate the golden files")
     p.add_argument("directory", nargs="?", default="tests/golden")
     sub.add_parser("keys", help="print the case and output keys as markdown tables")

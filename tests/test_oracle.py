@@ -593,6 +593,31 @@ def test_cli_check_passes_an_error_within_atol(tmp_path, capsys):
                                             f"{1e-6 / abs(float(expected['J'])):.2e})\n")
 
 
+def test_a_tolerance_that_would_fail_equal_outputs_is_refused(tmp_path, capsys):
+    """rtol = -1 or NaN made every key of two equal sets of outputs 'differ'."""
+    case_path = tmp_path / "case.npz"
+    oracle.export(case_path, small_case(0))
+    _, expected = oracle.load(case_path)
+    for name, bad in (("rtol", -1.0), ("rtol", np.nan), ("atol", np.inf), ("atol", True)):
+        with pytest.raises(ValueError, match=f"compare: expected {name} to be a finite number >= 0"):
+            oracle.compare(expected, expected, **{name: bad})
+    for flags in (["check", str(case_path), str(case_path), "--rtol", "nan"],
+                  ["check", str(case_path), str(case_path), "--atol", "-1"], ["verify", str(case_path), "--rtol", "x"]):
+        with pytest.raises(SystemExit) as stop:
+            oracle.main(flags)
+        assert stop.value.code == 2 and "expected a finite number >= 0" in capsys.readouterr().err
+
+
+def test_the_case_functions_name_an_argument_of_the_wrong_type():
+    with pytest.raises(ValueError, match="case: expected a mapping of key -> array"):
+        oracle.evaluate([])
+    for kw, match in (({"n": True}, "expected n to be an integer >= 1, got True"),
+                      ({"hidden": 8}, "expected hidden to be a tuple of integers >= 1, got 8"),
+                      ({"value_hidden": (8, 0)}, r"expected value_hidden to be a tuple of integers >= 1, got \(8")):
+        with pytest.raises(ValueError, match=f"random_case: {match}"):
+            oracle.random_case(0, **kw)
+
+
 @pytest.mark.parametrize(("rel", "status"), [(1e-14, 0), (1e-11, 1)])
 def test_cli_verify_default_rtol_is_1e_13(tmp_path, capsys, rel, status):
     path, case = tmp_path / "case.npz", small_case(0)
