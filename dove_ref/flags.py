@@ -23,6 +23,18 @@ from dove_ref.mlp import ACTIVATIONS
 _DEFAULTS = Config()  # the type of a field's value, whatever a task's default is
 
 
+class Once(argparse.Action):
+    """Store a list flag's values (nargs), refusing the flag a second time: argparse would keep only the
+    last use's values, so `--set B=2 --set T=3` would silently drop B=2."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault("_flags_given", set())
+        if self.dest in given:
+            parser.error(f"{option_string} given twice; give all its values after one {option_string}")
+        given.add(self.dest)
+        setattr(namespace, self.dest, values)
+
+
 def _digits(text: str) -> int | None:
     # the integer that `text` spells in ASCII digits, else None ('²' and '٣' are digits to str.isdigit)
     text = text.strip()

@@ -13,13 +13,12 @@ that directory, the same runs as its tables (`table`, `variant_table`, which nee
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from dove_ref.oracle_files import load_npz
-from dove_ref.run_files import first_reward_episode, read_records, read_summary, run_metric, sweep_run_dir
+from dove_ref.run_files import first_reward_episode, read_json, read_records, read_summary, run_metric, sweep_run_dir
 
 MAP_TITLES = {
     "reward_mean": "learned reward, mean over particles",
@@ -120,10 +119,12 @@ def sweep_summaries(sweep_dir: Path) -> list[dict]:
     path = Path(sweep_dir) / "summary.json"
     if not path.exists():
         raise ValueError(f"{sweep_dir}: no summary.json; expected the --out directory of a sweep")
-    summaries = json.loads(path.read_text())
+    summaries = read_json(path, "a sweep's list of run summaries")
     if not isinstance(summaries, list) or not summaries:
         raise ValueError(f"{path}: expected a sweep's list of run summaries, got "
                          f"{'a single run' if isinstance(summaries, dict) else 'no runs'} (plot a run without --sweep)")
+    if not all(isinstance(s, dict) and {"variant", "seed"} <= s.keys() for s in summaries):
+        raise ValueError(f"{path}: expected a sweep's list of run summaries, each with its variant and seed")
     return summaries
 
 

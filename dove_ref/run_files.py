@@ -42,10 +42,30 @@ def make_dir(path: Path) -> None:
                          "written") from err
 
 
+def read_json(path: Path, what: str) -> object:
+    """The JSON in `path`, or ValueError naming the file and `what` it was expected to hold."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: expected {what} in JSON ({err})") from err
+
+
+SUMMARY_KEYS = ("task", "variant", "seed", "episodes", "returns", "goal_steps", "seconds", "finished")
+"""The keys of summary.json (`runs.summarize`) that every version of this package wrote and reads back."""
+
+
 def read_config(run_dir: Path) -> Config | None:
-    """The Config in run_dir/config.json, or None if there is none."""
+    """The Config in run_dir/config.json, or None if there is none; ValueError naming the file if it is not one."""
     path = Path(run_dir) / "config.json"
-    return Config.from_dict(json.loads(path.read_text())) if path.exists() else None
+    if not path.exists():
+        return None
+    data = read_json(path, "a run's Config")
+    try:
+        if not isinstance(data, dict):
+            raise ValueError(f"expected an object of Config fields, got {type(data).__name__}")
+        return Config.from_dict(data)
+    except (ValueError, TypeError) as err:  # TypeError: a field of the wrong type that Config does not convert
+        raise ValueError(f"{path}: cannot be read as a run's Config ({err})") from err
 
 
 def read_records(run_dir: Path) -> list[dict]:
@@ -62,9 +82,13 @@ def read_records(run_dir: Path) -> list[dict]:
     records = []
     for number, line in enumerate(complete, 1):
         try:
-            records.append(json.loads(line))
+            record = json.loads(line)
         except json.JSONDecodeError as err:
             raise ValueError(f"{path}, line {number}: expected one JSON record per line ({err})") from err
+        if not (isinstance(record, dict) and "episode" in record):
+            raise ValueError(f"{path}, line {number}: expected an episode's record, an object with an 'episode', "
+                             f"got {line[:60]!r}")
+        records.append(record)
     if cut.strip():
         try:
             records.append(json.loads(cut))  # a file written by other means may end without a newline
@@ -79,9 +103,16 @@ def first_reward_episode(records: list[dict]) -> int | None:
 
 
 def read_summary(run_dir: Path) -> dict | None:
-    """run_dir/summary.json, or None if there is none."""
+    """run_dir/summary.json, or None if there is none; ValueError naming the file if it is not a run's summary."""
     path = Path(run_dir) / "summary.json"
-    return json.loads(path.read_text()) if path.exists() else None
+    if not path.exists():
+        return None
+    summary = read_json(path, "a run's summary")
+    missing = [key for key in SUMMARY_KEYS if key not in summary] if isinstance(summary, dict) else None
+    if missing != []:
+        raise ValueError(f"{path}: expected a run's summary, an object with {', '.join(SUMMARY_KEYS)}; "
+                         + (f"it lacks {', '.join(missing)}" if missing else f"got {type(summary).__name__}"))
+    return summary
 
 
 def run_metric(run_dir: Path, metric: str) -> list[float]:
@@ -134,11 +165,15 @@ def check_resume(task: str, cfg: Config, run_dir: Path) -> int:
                  else "run without --resume to start it")
         raise ValueError(f"--resume: no checkpoint in {run_dir} (expected {path}); {start}")
     saved_task, saved, done = checkpoint_header(path)
+    recorded = len(read_records(run_dir))
+    if recorded < done:  # a run appends an episode's record before its checkpoint
+        raise ValueError(f"--resume: {run_dir}/metrics.jsonl holds {recorded} episodes, its checkpoint {done}; "
+                         "expected a record of every episode the checkpoint holds")
     summary = read_summary(run_dir) or {}
     saved_task = saved_task or summary.get("task")  # older checkpoints do not hold their task
     if saved_task is not None and saved_task != task:
-        raise ValueError(f"--resume: {run_dir} holds a run of {saved_task}, not {task}; resume it with {saved_task}'s "
-                         f"script, or give another --out")
+        raise ValueError(f"--resume: {run_dir} holds a run of {saved_task}, not {task}; resume it as a run of "
+                         f"{saved_task}, or give another --out")
     differences = config_differences(saved, cfg)
     if differences:
         raise ValueError(f"--resume: the flags differ from the Config of the run in {run_dir} (only --episodes may): "
@@ -154,6 +189,9 @@ def check_run_dir(task: str, cfg: Config, run_dir: Path, *, resume: bool, overwr
     there (`check_resume`); a fresh run needs a directory without a run's files, or `overwrite`."""
     if resume and overwrite:
         raise ValueError("--resume continues the run in --out and --overwrite replaces it: give one of them")
+    maps = Path(run_dir) / "maps"
+    if maps.exists() and not maps.is_dir():
+        raise ValueError(f"{maps}: a file where a run keeps its maps directory; move it, or give another --out")
     if resume:
         check_resume(task, cfg, run_dir)
         return

@@ -30,7 +30,7 @@ from pathlib import Path
 from dove_ref.agent import record_keys
 from dove_ref.checkpoint import checkpoint_header
 from dove_ref.config import Config
-from dove_ref.flags import parse_field, positive_int, seed_int
+from dove_ref.flags import Once, parse_field, positive_int, seed_int
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import (
     config_differences,
@@ -130,6 +130,9 @@ def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
     for v in variants:
         for s in seeds:
             cfg, directory = run_config(task_name, v, s, overrides or {}), run_dir(out, v, s)
+            if directory.exists() and not directory.is_dir():
+                problems.append(f"{directory}: a file where the sweep keeps that run's directory")
+                continue
             try:
                 jobs.append((v, s, directory, _status(task_name, cfg, directory)))
             except ValueError as err:  # every such run is named at once
@@ -217,6 +220,9 @@ def parse_overrides(task: Task, items: list[str], not_set: Mapping[str, str] = N
             raise ValueError(f"--set: expected FIELD=VALUE with a Config field, got {item!r}")
         if key in not_set:
             raise ValueError(f"--set {item}: {key} is set by {not_set[key]}, not --set")
+        if key in overrides:
+            raise ValueError(f"--set: {key} given twice ({key}={overrides[key]!r} and {item}); expected each "
+                             "field once")
         overrides[key] = parse_field(key, value)
     dataclasses.replace(task.config, **overrides)  # raises ValueError on a bad value
     return overrides
@@ -227,16 +233,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description="Run several seeds and variants of one DOVE task.")
     parser.add_argument("task", help=f"a task ({', '.join(TASKS)}) or a gymnasium env id with Box spaces, "
                                      "run with the Config defaults (dove_ref.tasks.get_task)")
-    parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["dove", "dve", "single"],
+    parser.add_argument("--variants", nargs="+", action=Once, choices=sorted(VARIANTS),
+                        default=["dove", "dve", "single"],
                         help="variants to run, each once (default dove dve single)")
-    parser.add_argument("--seeds", nargs="+", type=seed_int, default=[0, 1, 2, 3, 4],
+    parser.add_argument("--seeds", nargs="+", action=Once, type=seed_int, default=[0, 1, 2, 3, 4],
                         help="seeds to run, each once (default 0 1 2 3 4)")
     episodes = ", ".join(f"{name} {task.config.K}" for name, task in TASKS.items())
     parser.add_argument("--episodes", type=positive_int,
                         help=f"episodes per run (Config.K; default the task's: {episodes}; an env id's "
                              f"{Config().K}); a finished run "
                              "of fewer episodes is continued to them")
-    parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+    parser.add_argument("--set", nargs="*", action=Once, default=[], metavar="FIELD=VALUE",
                         help="Config overrides for every run, read as the run scripts' --FIELD flags, "
                              "e.g. --set B=50 value_hidden=128,128 clip_rollout_states=true; not seed (--seeds) or K "
                              "(--episodes), nor a beta or M that contradicts a variant (dve and single: beta 0; "
@@ -245,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=positive_int, help="parallel processes, >= 1 (default: all cores)")
     parser.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('auto', 'local' or host:port)")
     parser.add_argument("--out", type=Path, help="sweep directory (default runs/sweep-<task>)")
-    parser.add_argument("--metric", nargs="+",
+    parser.add_argument("--metric", nargs="+", action=Once,
                         help="record keys to tabulate (and plot) per run, e.g. mean_healthy for the hopper "
                              "(default: return and goal_steps for a task with a goal region; return and the task's "
                              "info means otherwise, the hopper's mean_x_velocity and mean_healthy)")

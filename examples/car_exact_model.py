@@ -20,14 +20,15 @@ scripts' `--resume` refuses them).
 
 Prints one `key=value` line per episode: its goal steps, the first push (as `examples/car_schedules.py`
 counts it) and the record's J, sigma and explained_variance; a run that diverges ends with a `stopped: ...` line
-and exit status 1. The run directory is only read; `--out DIR` saves the continued agent's checkpoint there
-(for `car_schedules.py --value`).
+and exit status 1. The run directory is only read; `--out DIR` saves the continued agent's checkpoint there,
+with the run's records and the new episodes' in its metrics.jsonl (for `car_schedules.py --value DIR`).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 from collections.abc import Iterator
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
@@ -40,8 +41,9 @@ from dove_envs import sparse_mountain_car as car
 import dove_ref.rollout
 from dove_ref.checkpoint import save_checkpoint
 from dove_ref.checks import DivergenceError
-from dove_ref.flags import positive_int
+from dove_ref.flags import Once, positive_int
 from dove_ref.mlp import Params
+from dove_ref.run_files import make_dir, read_records
 from dove_ref.runs import format_record
 from dove_ref.sweep import parse_overrides
 from dove_ref.tasks import TASKS
@@ -116,10 +118,11 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run", type=Path, help="run directory of sparse_mountain_car (only read)")
     parser.add_argument("--episodes", type=positive_int, default=8, help="episodes to continue, >= 1 (default 8)")
-    parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+    parser.add_argument("--set", nargs="*", action=Once, default=[], metavar="FIELD=VALUE",
                         help="Config changes, as examples/sweep.py's --set, e.g. unperturbed_fraction=1.0 B=100")
     parser.add_argument("--learned", action="store_true", help="keep the agent's learned models (plain DOVE)")
-    parser.add_argument("--out", type=Path, help="directory to save the continued agent's checkpoint.npz in")
+    parser.add_argument("--out", type=Path, help="directory to save the continued agent's checkpoint.npz and "
+                                                  "metrics.jsonl in (the run's records and the new episodes')")
     args = parser.parse_args(argv)
     if args.out is not None and args.out.resolve() == args.run.resolve():
         parser.error(f"--out {args.out}: expected another directory than the run's, which is only read")
@@ -127,15 +130,19 @@ def main(argv: list[str] | None = None) -> None:
         agent, _ = load_car_run(args.run)
         overrides = parse_overrides(TASK, args.set, NOT_SET)
         agent.config = dataclasses.replace(agent.config, **overrides)
+        if args.out is not None:
+            make_dir(args.out)
     except ValueError as err:
         parser.error(str(err))
     if not args.learned:
         agent.train_model = lambda: float("nan")  # no model to train: model_loss=nan in the records
     env = TASK.make_env()
+    records = read_records(args.run)[: agent.episode]
     with nullcontext() if args.learned else exact_models():
         for _ in range(args.episodes):
             try:
                 record = agent.train(env, 1)[0]
+                records.append(record)
             except DivergenceError as err:  # the agent is mid-episode: nothing is saved
                 print(f"stopped: {err}", flush=True)
                 raise SystemExit(1) from None
@@ -143,9 +150,9 @@ def main(argv: list[str] | None = None) -> None:
             line = {"episode": record["episode"], "goal_steps": record["goal_steps"], "first_push": f"{sign:+.0f}x{k}",
                     **{key: record[key] for key in ("J", "sigma", "explained_variance")}}
             print(format_record(line), flush=True)
-    if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
+    if args.out is not None:  # a run directory as car_schedules.py reads one
         save_checkpoint(agent, args.out / "checkpoint.npz", task=TASK.name)
+        (args.out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from dove_ref.flags import parse_optional_int, positive_int, seed_int
+from dove_ref.flags import Once, parse_optional_int, positive_int, seed_int
 from dove_ref.tasks import TASKS, get_task
 
 POLICIES = ("random", "still", "hold")
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("task", help=f"a task ({', '.join(TASKS)}) or a gymnasium env id with Box spaces")
     parser.add_argument("--episodes", type=positive_int, default=100, help="episodes per seed, >= 1 (default 100)")
-    parser.add_argument("--seeds", type=seed_int, nargs="+", default=[0], help="seeds, >= 0 (default 0)")
+    parser.add_argument("--seeds", type=seed_int, nargs="+", action=Once, default=[0], help="seeds, >= 0 (default 0)")
     parser.add_argument("--policy", choices=POLICIES, default="random",
                         help="random: uniform actions (default); still: the action Box's centre at every step; "
                              "hold (hopper tasks): joint PD torques that hold the initial pose")

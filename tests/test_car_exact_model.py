@@ -104,7 +104,8 @@ def test_the_script_continues_a_run_on_exact_particles_and_leaves_the_run_alone(
     # identical particles: eta has no spread, so sigma = sqrt(eps_sigma) = 1e-4
     assert all(" sigma=0.0001 " in line for line in lines)
     assert (out / "checkpoint.npz").read_bytes() == before
-    assert (tmp_path / "continued" / "checkpoint.npz").exists()
+    agent, steps = load_example("car_schedules").load_car_run(tmp_path / "continued")  # as car_schedules --value
+    assert agent.episode == 5 and len(steps) == 5 and records(tmp_path / "continued")[:3] == records(out)
 
 
 def test_learned_continues_as_plain_dove_bit_for_bit(car_run, tmp_path, capsys):
@@ -127,16 +128,17 @@ def test_a_continuation_that_diverges_stops_with_the_message(car_run, tmp_path, 
         exact().main([str(out), "--episodes", "2", "--set", "divergence_factor=1e-9", "--out", str(tmp_path / "c")])
     assert stop.value.code == 1
     assert capsys.readouterr().out.startswith("stopped: policy objective J (eq. 6) = ")
-    assert not (tmp_path / "c").exists()
+    assert not (tmp_path / "c" / "checkpoint.npz").exists()
 
 
-@pytest.mark.parametrize("argv", [["--episodes", "0"], ["--set", "bogus=1"], ["--out", "RUN"], []])
+@pytest.mark.parametrize("argv", [["--episodes", "0"], ["--set", "bogus=1"], ["--out", "RUN"], [],
+                                  ["--out", "RUN/checkpoint.npz/x"], ["--set", "B=3", "--set", "T=2"]])
 def test_bad_arguments_are_usage_errors_before_anything_runs(car_run, tmp_path, argv, capsys):
     _, out = car_run
     before = (out / "checkpoint.npz").read_bytes()
     run_dir = out if argv else tmp_path  # [] : a directory without a run
     with pytest.raises(SystemExit) as stop:
-        exact().main([str(run_dir), *[str(out) if arg == "RUN" else arg for arg in argv]])
+        exact().main([str(run_dir), *[arg.replace("RUN", str(out)) for arg in argv]])
     assert stop.value.code == 2 and capsys.readouterr().out == ""
     assert (out / "checkpoint.npz").read_bytes() == before
 

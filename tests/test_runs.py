@@ -4,6 +4,7 @@ stopped and started (the sweep's are in test_sweep.py)."""
 import dataclasses
 import json
 import platform
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -311,6 +312,35 @@ def test_an_out_that_cannot_be_made_is_an_error_before_any_training(tmp_path, ca
     with pytest.raises(ValueError, match="cannot make this directory"):
         run(tiny_task(), tiny_task().config, out, quiet=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+@pytest.mark.parametrize(("damage", "message"), [
+    (lambda d: (d / "metrics.jsonl").write_text('{"episode": 1}\n{"episode": 2, "ret\n'),
+     r"metrics.jsonl, line 2: expected one JSON record per line"),
+    (lambda d: (d / "metrics.jsonl").write_text('{"episode": 1}\n5\n'),
+     r"metrics.jsonl, line 2: expected an episode's record, an object with an 'episode', got '5'"),
+    (lambda d: (d / "metrics.jsonl").write_text((d / "metrics.jsonl").read_text().split("\n", 1)[0] + "\n"),
+     r"metrics.jsonl holds 1 episodes, its checkpoint 2; expected a record of every episode"),
+    (lambda d: (d / "summary.json").write_text("{"), r"summary.json: expected a run's summary in JSON"),
+    (lambda d: (d / "summary.json").write_text("[1]"), r"summary.json: expected a run's summary, .*; got list"),
+    (lambda d: (d / "summary.json").write_text('{"x": 1}'), r"summary.json: expected .*; it lacks task, variant"),
+])
+def test_a_resume_from_damaged_run_files_is_a_usage_error_naming_the_file(tmp_path, capsys, damage, message):
+    """Each was a traceback, or (a metrics.jsonl shorter than the checkpoint) a summary that never finished."""
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=2), tmp_path, quiet=True)
+    damage(tmp_path)
+    with pytest.raises(SystemExit) as stop:
+        main(task, [*tiny_argv(tmp_path, episodes=3), "--resume"])
+    assert stop.value.code == 2 and re.search(message, capsys.readouterr().err)
+
+
+def test_a_file_named_maps_in_the_run_directory_is_refused_before_any_training(tmp_path, capsys):
+    (tmp_path / "maps").write_text("mine")
+    with pytest.raises(SystemExit):
+        main(tiny_task(), tiny_argv(tmp_path))
+    assert f"{tmp_path / 'maps'}: a file where a run keeps its maps directory" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["maps"]
 
 
 def test_a_run_that_diverged_in_its_first_episode_points_to_overwrite(tmp_path, capsys):

@@ -4,6 +4,7 @@ and its command line, checked before any worker starts."""
 import dataclasses
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -27,9 +28,12 @@ SET = ["--set", *(f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}" 
 
 
 def small(out: Path, *flags: str) -> list[str]:
-    """A sweep command of one tiny dve run of one episode into `out`, then `flags`."""
-    return ["sparse_pendulum", "--variants", "dve", "--seeds", "0", "--episodes", "1", "--workers", "1",
-            "--out", str(out), *SET, *flags]
+    """A sweep command of one tiny dve run of one episode into `out`, then `flags`; a --variants, --seeds or
+    --episodes among them replaces the command's own (a list flag may be given once)."""
+    own = [*(["--variants", "dve"] if "--variants" not in flags else []),
+           *(["--seeds", "0"] if "--seeds" not in flags else []),
+           *(["--episodes", "1"] if "--episodes" not in flags else [])]
+    return ["sparse_pendulum", *own, "--workers", "1", "--out", str(out), *SET, *flags]
 
 
 def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path, monkeypatch):
@@ -165,7 +169,8 @@ def test_a_sweep_continues_a_finished_run_to_more_episodes_and_refuses_another_c
         sweep("sparse_pendulum", ["dve"], [0], out, overrides={**TINY, "K": 1}, workers=1)
     (out / "dve-seed0" / "summary.json").unlink()  # as if stopped: the same message, from the parent process
     with pytest.raises(SystemExit):
-        main(small(out, "B=3", "--episodes", "2"))
+        main(["sparse_pendulum", "--variants", "dve", "--seeds", "0", "--episodes", "2", "--workers", "1", "--out",
+              str(out), *("B=3" if item.startswith("B=") else item for item in SET)])
     assert "dve-seed0: B: 2 in the run, 3 given" in capsys.readouterr().err
     assert len(records(out / "dve-seed0")) == 2
     # a resume continues the checkpoint's Config: a config.json written over by other means does not hide it
@@ -216,6 +221,38 @@ def test_a_sweep_out_that_cannot_be_made_is_an_error_before_any_worker_starts(tm
         main(small(tmp_path / "file" / "sweep"))
     assert f"{tmp_path / 'file' / 'sweep'}: cannot make this directory" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--set", "T=2"], "--set given twice; give all its values after one --set"),  # SET is one --set already
+    (["--seeds", "1", "--seeds", "2"], "--seeds given twice"),
+    (["--metric", "return", "--metric", "goal_steps"], "--metric given twice"),
+])
+def test_a_list_flag_given_twice_is_refused_not_cut_to_its_last_use(flags, message, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(small(tmp_path, *flags))
+    assert message in capsys.readouterr().err and list(tmp_path.iterdir()) == []
+
+
+def test_a_field_given_twice_in_set_is_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["sparse_pendulum", "--seeds", "0", "--out", str(tmp_path), "--set", "B=2", "T=3", "B=3"])
+    assert "--set: B given twice (B=2 and B=3); expected each field once" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("damage", "message"), [
+    (lambda d: d.write_text("not a run"), r"dve-seed0: a file where the sweep keeps that run's directory"),
+    (lambda d: (d.mkdir(), (d / "config.json").write_text("[]")),
+     r"dve-seed0/config.json: cannot be read as a run's Config \(expected an object"),
+    (lambda d: (d.mkdir(), (d / "config.json").write_text("{")),
+     r"dve-seed0/config.json: expected a run's Config in JSON"),
+])
+def test_foreign_files_where_a_sweep_keeps_its_runs_are_named_before_any_worker_starts(damage, message, tmp_path,
+                                                                                      capsys):
+    damage(tmp_path / "dve-seed0")
+    with pytest.raises(SystemExit):
+        main(small(tmp_path))
+    assert re.search(message, capsys.readouterr().err)
 
 
 def test_sweep_plot_without_matplotlib_fails_before_any_worker_starts(tmp_path, monkeypatch, capsys):
@@ -326,3 +363,12 @@ def test_the_sweep_plot_draws_mean_and_std_over_seeds_to_the_longest_run(tmp_pat
     plots.plot_sweep(tmp_path)
     [(episodes, low, high)] = bands
     assert episodes.tolist() == [1, 2, 3] and low.tolist() == [1.0, 2.0, 3.0] and high.tolist() == [3.0, 6.0, 3.0]
+
+
+def test_a_sweep_summary_of_other_entries_is_named_not_a_key_error(tmp_path):
+    from dove_ref.plots import sweep_summaries
+
+    for text, match in (('[{"a": 1}]', "each with its variant and seed"), ("[", "in JSON")):
+        (tmp_path / "summary.json").write_text(text)
+        with pytest.raises(ValueError, match=f"summary.json: expected a sweep's list of run summaries.*{match}"):
+            sweep_summaries(tmp_path)
