@@ -318,6 +318,32 @@ def test_ucb_rollout_gradients_with_predicted_states_clipped(seed, n, m, hidden,
     assert_grad_close(ds0, numeric_s0, "clipped rollout dJ/ds0", scale_floor=floor)
 
 
+@given(seed=seeds, T=horizons)
+def test_a_state_exactly_on_a_bound_is_inside_the_box_and_keeps_its_gradient(seed, T):
+    """The clip's derivative is 1 on a bound (rollout.py: bounds included). A box whose lower bound is exactly
+    the unclipped rollout's smallest state per dimension, and upper bound its largest, clips nothing: every
+    state is inside, and the gradients are those of the rollout without a box, bit for bit. A random box puts
+    no state on a bound, so the property test above cannot tell `<=` from `<`."""
+    rng = np.random.default_rng(seed)
+    n, m, M, B = 2, 1, 3, 4
+    policy, model, value = random_networks(rng, n, m, M, (8,), ("tanh", "swish", "tanh"))
+    s0 = rng.standard_normal((B, n))
+    kw = {"T": T, "gamma": 0.9, "beta": 1.0, "eps_sigma": 1e-8}
+    s, predicted = np.broadcast_to(s0, (M, B, n)), []
+    for _ in range(T):
+        s = model_step(model, s, forward(policy, s)[0])[0]
+        predicted.append(s.reshape(-1, n))
+    flat = np.concatenate(predicted)
+    boxed, cache = ucb_rollout(policy, model, value, s0, **kw, state_box=(flat.min(axis=0), flat.max(axis=0)))
+    assert all(inside.all() for inside in cache.inside)
+    d_ucb = rng.standard_normal(B)
+    plain, plain_cache = ucb_rollout(policy, model, value, s0, **kw)
+    grads, ds0 = ucb_rollout_backward(policy, model, value, boxed, cache, d_ucb)
+    plain_grads, plain_ds0 = ucb_rollout_backward(policy, model, value, plain, plain_cache, d_ucb)
+    assert np.array_equal(boxed.ucb, plain.ucb) and np.array_equal(ds0, plain_ds0)
+    assert all(np.array_equal(grads[key], plain_grads[key]) for key in grads)
+
+
 @given(seed=seeds, acts=st.tuples(*(st.sampled_from(["tanh", "swish", "softplus"]),) * 3), beta=st.floats(0.0, 3.0))
 def test_ucb_rollout_directional_derivative_all_keys_at_once(seed, acts, beta):
     """A bigger rollout (M = 5, 32 initial states, T = 10, widths 16): <grad, v> for a random direction v
