@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dove_ref.checks import as_f64, check_number, check_rows
+from dove_ref.checks import as_f64, check_number, check_rows, is_real
 from dove_ref.mlp import Params, activation_names, forward, n_layers, param_backward, trainable_keys
 
 
@@ -39,8 +39,8 @@ def rescale_value_output(value: Params, mean: float, std: float) -> Params:
     V = out_mean + out_std * (h @ Wk + bk); the last layer absorbs the change of scaling:
     Wk' = Wk * s / std,  bk' = (bk * s + m - mean) / std,  with m, s the previous out_mean, out_std.
     """
-    if not (np.isfinite(mean) and np.isfinite(std) and std > 0.0):
-        raise ValueError(f"rescale_value_output: expected a finite mean and a finite std > 0, got {mean}, {std}")
+    if not (is_real(mean) and is_real(std) and np.isfinite(mean) and np.isfinite(std) and std > 0.0):
+        raise ValueError(f"rescale_value_output: expected a finite mean and a finite std > 0, got {mean!r}, {std!r}")
     if activation_names(value)[1] != "identity":
         raise ValueError("rescale_value_output: expected a value network with an identity output")
     k = n_layers(value) - 1

@@ -35,7 +35,7 @@ def test_rescaling_preserves_every_value(seed, hidden, activation, mean, log_std
 
 def test_rescaling_rejects_a_bad_scale():
     value = mlp.init_mlp(np.random.default_rng(0), (2, 4, 1), hidden_activation="tanh")
-    for mean, std in [(0.0, 0.0), (0.0, -1.0), (np.nan, 1.0), (0.0, np.inf)]:
+    for mean, std in [(0.0, 0.0), (0.0, -1.0), (np.nan, 1.0), (0.0, np.inf), (np.array([1.0, 2.0]), 1.0), (0.0, "1")]:
         with pytest.raises(ValueError, match="rescale_value_output"):
             rescale_value_output(value, mean, std)
 
