@@ -4,11 +4,14 @@
         run the deterministic policy for N steps, add the transitions to memory D      (online)
         train the M particles on D                                        eq. (1)      ensemble.py
         for b in 1..B:
+            (b = 1: V's output scaled to the UCB targets' mean and std, V unchanged; ours)  value.py
             s0 <- states of D, perturbed locally, projected or clipped                 memory.py
             policy step: ascend J = mean(mu + beta sigma) by BPTT       eqs. (2)-(5)   rollout.py
                          (minus our squash penalty P on the pre-tanh output)           networks.py
             value step: roll out again under the new policy, fit V to ucb   eq. (6)    value.py
                         (Config.value_steps times, ours; once by default)
+            stop (DivergenceError) if J, a target or a loss is not finite, or J is beyond
+            Config.divergence_factor's bound (ours)
 
 The policy is deterministic and never noisy: exploration comes from optimism (beta > 0) alone.
 All randomness comes from streams spawned from np.random.SeedSequence(config.seed).

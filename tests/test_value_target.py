@@ -5,7 +5,7 @@ import dataclasses
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from dove_ref import Config
@@ -18,7 +18,6 @@ from dove_ref.value import polyak_average, value_loss
 from tests.builders import TINY_AGENT, random_mlp, ready_agent, seeds
 
 
-@settings(max_examples=25, deadline=None)
 @given(seed=seeds, width=st.integers(1, 6), tau=st.floats(1e-3, 0.999))
 def test_polyak_average_moves_each_weight_tau_of_the_way_and_keeps_vs_other_entries(seed, width, tau):
     rng = np.random.default_rng(seed)
