@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import gymnasium as gym
@@ -113,7 +114,8 @@ def test_training_changes_every_network():
     ],
 )
 def test_initial_policy_produces_no_visible_motion(obs_space, act_space):
-    agent = DOVE(obs_space, act_space, Config())
+    cfg = Config()
+    agent = DOVE(obs_space, act_space, cfg)
     rng = np.random.default_rng(0)
     n = obs_space.shape[0]
     low = np.where(np.isfinite(obs_space.low), obs_space.low, -100.0)
@@ -121,12 +123,17 @@ def test_initial_policy_produces_no_visible_motion(obs_space, act_space):
     obs = rng.uniform(low, high, (2000, n))
     obs[:500] = rng.standard_normal((500, n))  # near the origin as well as over the whole box
     centre = (act_space.high.astype(np.float64) + act_space.low.astype(np.float64)) / 2.0
+    half = (act_space.high.astype(np.float64) - act_space.low.astype(np.float64)) / 2.0
+    # the pre-tanh output z = h @ (policy_init_scale W) with |h| <= 1 (tanh) and |W| <= 1/sqrt(d), d the last hidden
+    # width: |a - centre| <= half |tanh z| <= half policy_init_scale sqrt(d), a bound that scales with the init
+    bound = half * cfg.policy_init_scale * np.sqrt(cfg.policy_hidden[-1])
     actions = agent.act(obs)
     assert actions.shape == (2000, act_space.shape[0]) and actions.dtype == np.float64
-    assert np.abs(actions - centre).max() <= 1e-3
+    assert np.all(np.abs(actions - centre) <= bound) and np.abs(actions - centre).max() <= 1e-3  # Config's claim
+    assert np.abs(actions - centre).max() > bound.min() / 100  # the bound is not vacuous: the policy does act
     for x in obs[:50]:  # one observation at a time, too
         a = agent.act(x)
-        assert a.shape == act_space.shape and np.abs(a - centre).max() <= 1e-3
+        assert a.shape == act_space.shape and np.all(np.abs(a - centre) <= bound)
 
 
 def test_the_networks_read_states_in_units_of_the_observation_scale_and_the_policy_spans_its_box():
@@ -319,12 +326,15 @@ def test_the_config_caps_the_perturbation_and_leaves_a_share_of_each_batch_unper
     cfg = dataclasses.replace(TINY, perturb_scale=100.0, perturb_cap=1e-3, unperturbed_fraction=0.35)
     agent = DOVE(env.observation_space, env.action_space, cfg)
     agent.memory = agent.memory.add(states, rng.uniform(-1, 1, (50, 1)), states, np.zeros(50))
+    draws = copy.deepcopy(agent.start_rng)  # the draws initial_states will make: rows of memory, then the noise
     s0 = agent.initial_states()
     distance = np.abs(s0[:, None, :] - states[None]).max(axis=2)  # (8, 50): to every memory state
     nearest = distance.min(axis=1)
     assert np.all(nearest[:3] == 0.0) and np.all(nearest[3:] > 0.0)
-    offsets = s0[3:] - states[distance[3:].argmin(axis=1)]
-    assert 3e-3 < offsets.std() < 3e-2  # std 1e-3 x the observation scale 10, not 1e-3
+    rows, noise = draws.integers(50, size=8), draws.standard_normal((8, 2))
+    noise[:3] = 0.0
+    # perturb_scale 100 x the memory's std is far above the cap: std = 1e-3 x the observation scale 10, not 1e-3
+    np.testing.assert_array_equal(s0, states[rows] + 1e-3 * np.full(2, 10.0) * noise)
 
 
 def test_a_projection_of_the_wrong_shape_is_rejected():
@@ -471,7 +481,7 @@ def test_an_overflowing_value_fit_stops_the_run_naming_the_value_loss():
         policy_value_step(agent.policy, value, agent.model, agent.policy_opt, agent.value_opt, s0, agent.config)
 
 
-def test_clip_rollout_states_clips_the_agents_rollouts_to_the_observation_box():
+def test_clip_rollout_states_clips_the_agents_rollouts_to_the_observation_box(monkeypatch):
     """Config.clip_rollout_states: off by default (no box, the paper's rollout); on, the agent's rollouts
     use the observation Box, and its maps' rollouts too (agent.rollout_kwargs)."""
     env = pendulum()
@@ -481,8 +491,17 @@ def test_clip_rollout_states_clips_the_agents_rollouts_to_the_observation_box():
     low, high = clipped.rollout_kwargs["state_box"]
     np.testing.assert_array_equal(low, env.observation_space.low.astype(np.float64))
     np.testing.assert_array_equal(high, env.observation_space.high.astype(np.float64))
+    boxes = []
+
+    def spy(*args, **kwargs):  # policy_value_step(policy, value, model, policy_opt, value_opt, s0, cfg, state_box)
+        boxes.append(args[7])
+        return policy_value_step(*args, **kwargs)
+
+    monkeypatch.setattr(agent_module, "policy_value_step", spy)
     records = clipped.train(env, 1)
     assert np.isfinite(records[0]["J"]) and np.isfinite(records[0]["value_loss"])
+    assert len(boxes) == TINY.B  # every step of the episode, with the Box
+    assert all(box is not None and np.array_equal(box[0], low) and np.array_equal(box[1], high) for box in boxes)
 
 
 def test_a_replaced_config_takes_effect_everywhere_and_may_not_change_what_built_the_agent():

@@ -130,7 +130,10 @@ def test_the_value_check_prints_the_value_against_the_policys_returns(car_run, c
     numbers = dict(item.split("=") for item in line.split()[2:])
     assert list(numbers) == ["corr_value_return", "mean_value", "mean_return", "value_pick_real", "best_real",
                              "push_left_value", "push_right_value", "push_left_real", "push_right_real"]
-    assert -1.0 <= float(numbers["corr_value_return"]) <= 1.0
+    schedules = load_schedules()
+    expected = schedules.value_check(schedules.load_car_run(car_run)[0])
+    assert numbers == {key: f"{x:.3f}" for key, x in expected.items()}  # each the value_check of the run's agent
+    assert -1.0 <= expected["corr_value_return"] <= 1.0 and expected["best_real"] >= expected["value_pick_real"]
 
 
 def full_push_by_hand(agent, sign: float) -> tuple[float, float, float]:

@@ -143,7 +143,9 @@ def test_adam_kwargs_and_rollout_kwargs_carry_the_configs_values():
 
 
 def test_boundary_values_are_accepted():
-    Config(beta=0.0, gamma=0.0, M=1, T=1, perturb_scale=0.0, policy_hidden=(), N=1)
-    Config(divergence_factor=float("inf"))  # the check off
-    Config(perturb_cap=float("inf"), unperturbed_fraction=0.0)  # the defaults: Algorithm 1's draws
-    Config(perturb_cap=1e-9, unperturbed_fraction=1.0)
+    for given in ({"beta": 0.0, "gamma": 0.0, "M": 1, "T": 1, "perturb_scale": 0.0, "policy_hidden": (), "N": 1},
+                  {"divergence_factor": float("inf")},  # the check off
+                  {"perturb_cap": float("inf"), "unperturbed_fraction": 0.0},  # the defaults: Algorithm 1's draws
+                  {"perturb_cap": 1e-9, "unperturbed_fraction": 1.0}):
+        cfg = Config(**given)
+        assert {k: getattr(cfg, k) for k in given} == given  # kept as given, not changed on the way in

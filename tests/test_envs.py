@@ -195,7 +195,8 @@ def test_bad_constructor_arguments_raise_value_error(cls, kwargs):
     ],
 )
 def test_unknown_reset_options_raise_value_error(env_id, options):
-    with pytest.raises(ValueError, match="option"):
+    match = r"unknown reset option\(s\) \[|reset options must be a dict or None, got list"
+    with pytest.raises(ValueError, match=match):
         gym.make(env_id).unwrapped.reset(seed=0, options=options)
 
 

@@ -160,7 +160,7 @@ def test_predict_equals_forward_and_leaves_its_input_alone(
     x_copy = x.copy()
     np.testing.assert_array_equal(mlp.predict(params, x), mlp.forward(params, x)[0])
     np.testing.assert_array_equal(x, x_copy)
-    with pytest.raises(ValueError, match="input"):
+    with pytest.raises(ValueError, match=rf"mlp input: expected last axis of size {d_in}, got shape"):
         mlp.predict(params, np.zeros((M, B, d_in + 1)))
 
 

@@ -213,7 +213,9 @@ def test_check_case_accepts_the_ranges_boundaries():
     case.update({"adam/step": np.array(0), "squash_penalty": np.array(0.0), "adam/v/W0": np.zeros((3, 5)),
                  "gamma": np.array(0.0), "beta": np.array(0.0), "adam/beta1": np.array(0.0),
                  "adam/beta2": np.array(0.0)})
-    oracle.evaluate(case)
+    outputs = oracle.evaluate(case)
+    assert [key for key, x in outputs.items() if not np.all(np.isfinite(x))] == []
+    assert outputs["P"] == 0.0 and all(np.all(outputs[k] == 0.0) for k in outputs if k.startswith("dP/"))
 
 
 def _documented_range(key: str) -> tuple[float, bool, float]:
@@ -618,7 +620,17 @@ def test_the_case_functions_name_an_argument_of_the_wrong_type():
             oracle.random_case(0, **kw)
 
 
-@pytest.mark.parametrize(("rel", "status"), [(1e-14, 0), (1e-11, 1)])
+@pytest.mark.parametrize(("rel", "status"), [(5e-11, 0), (2e-10, 1)])
+def test_cli_check_default_rtol_is_1e_10(tmp_path, capsys, rel, status):
+    case_path, theirs = tmp_path / "case.npz", tmp_path / "theirs.npz"
+    oracle.export(case_path, small_case(0))
+    _, expected = oracle.load(case_path)
+    np.savez(theirs, **{key: value * (1 + rel) for key, value in expected.items()})
+    assert oracle.main(["check", str(case_path), str(theirs)]) == status
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(("rel", "status"), [(5e-14, 0), (2e-13, 1)])
 def test_cli_verify_default_rtol_is_1e_13(tmp_path, capsys, rel, status):
     path, case = tmp_path / "case.npz", small_case(0)
     oracle.export(path, case, expected={k: v * (1 + rel) for k, v in oracle.evaluate(case).items()})
