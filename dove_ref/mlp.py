@@ -98,17 +98,17 @@ def init_mlp(
         params[f"b{i}"] = np.zeros((*lead, 1, d_out) if members is not None else (d_out,))
     d_in, d_out = sizes[0], sizes[-1]
     params["in_mean"] = _scaling(in_mean, 0.0, d_in, "in_mean")
-    params["in_std"] = _scaling(in_std, 1.0, d_in, "in_std")
+    params["in_std"] = _scaling(in_std, 1.0, d_in, "in_std", positive=True)
     params["out_mean"] = _scaling(out_mean, 0.0, d_out, "out_mean")
-    params["out_std"] = _scaling(out_std, 1.0, d_out, "out_std")
+    params["out_std"] = _scaling(out_std, 1.0, d_out, "out_std", positive=True)
     params["hidden_activation"] = np.array(hidden_activation)
     params["output_activation"] = np.array(output_activation)
     return params
 
 
-def _scaling(x: np.ndarray | None, default: float, size: int, name: str) -> np.ndarray:
+def _scaling(x: np.ndarray | None, default: float, size: int, name: str, *, positive: bool = False) -> np.ndarray:
     arr = np.full(size, default) if x is None else as_f64(x, f"init_mlp {name}", (size,))
-    if name.endswith("std") and not np.all(arr > 0):  # u = (x - mean) / std
+    if positive and not np.all(arr > 0):  # u = (x - mean) / std
         raise ValueError(f"init_mlp {name}: expected entries > 0, got {arr}")
     return arr
 

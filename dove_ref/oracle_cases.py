@@ -11,6 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from dove_ref.checks import is_int
 from dove_ref.mlp import ACTIVATIONS, Params, init_mlp, trainable_keys
 
 Case = dict[str, np.ndarray]
@@ -236,12 +237,11 @@ def random_case(
     random gradient, moments and step >= 1.
     """
     for name, value in (("n", n), ("m", m), ("M", M), ("B", B), ("T", T), ("batch", batch)):
-        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+        if not is_int(value) or value < 1:
             raise ValueError(f"random_case: expected {name} to be an integer >= 1, got {value!r}")
     for name, widths in (("hidden", hidden), ("policy_hidden", policy_hidden), ("model_hidden", model_hidden),
                          ("value_hidden", value_hidden)):
-        if widths is not None and not (isinstance(widths, tuple) and all(
-                isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 1 for w in widths)):
+        if widths is not None and not (isinstance(widths, tuple) and all(is_int(w) and w >= 1 for w in widths)):
             raise ValueError(f"random_case: expected {name} to be a tuple of integers >= 1, got {widths!r}")
     rng = np.random.default_rng(seed)
 

@@ -14,6 +14,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from dove_ref.checks import is_real
+
 __all__ = ["Discrepancy", "compare", "discrepancies", "format_table"]
 
 
@@ -90,8 +92,7 @@ def compare(
     rtol and atol are finite numbers >= 0.
     """
     for name, tol in (("rtol", rtol), ("atol", atol)):  # a NaN or negative one would fail every key, even equal ones
-        if not (isinstance(tol, (int, float, np.integer, np.floating)) and not isinstance(tol, bool)
-                and 0.0 <= tol < np.inf):
+        if not (is_real(tol) and 0.0 <= tol < np.inf):
             raise ValueError(f"compare: expected {name} to be a finite number >= 0, got {tol!r}")
     missing = [key for key in expected if key not in actual]
     shapes, dtypes = [], []

@@ -130,7 +130,7 @@ def _rollout(
     check_number(gamma, "gamma (eq. 3)", 0.0, 1.0, open_high=True)
     s0 = as_f64(s0, "initial states s0", (None, policy["W0"].shape[-2]))
     check_rows(s0, "initial states s0")
-    _check_networks(model, value, s0.shape[1])
+    _check_networks(model, value)
     if state_box is not None:
         state_box = _check_box(state_box, s0.shape[1])
     M = model["W0"].shape[0]
@@ -159,14 +159,12 @@ def _rollout(
     return Rollout(eta, mu, sigma, ucb, float(ucb.mean()), v[..., 0]), cache
 
 
-def _check_networks(model: Params, value: Params, n: int) -> None:
-    # the shapes that `forward` cannot see: a model that is not stacked would broadcast its d_in axis as M
+def _check_networks(model: Params, value: Params) -> None:
+    # the shapes that `forward` cannot see (the model's output width is model_step's to check): a model that is
+    # not stacked would broadcast its d_in axis as M
     if model["W0"].ndim != 3:
         raise ValueError(f"rollout model: expected M stacked particles, weights (M, d_in, d_out) (init_mlp(..., "
                          f"members=M)), got W0 of shape {model['W0'].shape}")
-    if model["out_mean"].shape != (n + 1,):
-        raise ValueError(f"rollout model: expected {n + 1} outputs [s' - s, r] for states of size {n}, got "
-                         f"{model['out_mean'].shape[0]}")
     if value["out_mean"].shape != (1,):
         raise ValueError(f"rollout value: expected V with one output, got {value['out_mean'].shape[0]}")
 
