@@ -137,14 +137,14 @@ def check_same_box(space: object, ours: spaces.Box, name: str) -> None:
                          f"got {theirs.low}..{theirs.high}")
 
 
-def action_box(space: object) -> tuple[np.ndarray, np.ndarray]:
-    """Centre and half-range of a finite 1-d action Box, as float64 arrays of shape (m,)."""
-    box = box_space(space, "action_space")
+def action_box(space: object, name: str = "action_space") -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half-range of a finite 1-d action Box, as float64 arrays of shape (m,); errors name it `name`."""
+    box = box_space(space, name)
     if not np.issubdtype(box.dtype, np.floating):  # an integer Box would truncate the policy's actions
-        raise ValueError(f"action_space: expected a floating-point Box, got dtype {box.dtype}")
+        raise ValueError(f"{name}: expected a floating-point Box, got dtype {box.dtype}")
     low, high = box.low.astype(np.float64), box.high.astype(np.float64)
     if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
-        raise ValueError(f"action_space: expected finite bounds with high > low, got {low}..{high}")
+        raise ValueError(f"{name}: expected finite bounds with high > low, got {low}..{high}")
     return (high + low) / 2.0, (high - low) / 2.0
 
 

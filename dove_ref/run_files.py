@@ -108,10 +108,12 @@ def read_summary(run_dir: Path) -> dict | None:
     if not path.exists():
         return None
     summary = read_json(path, "a run's summary")
-    missing = [key for key in SUMMARY_KEYS if key not in summary] if isinstance(summary, dict) else None
-    if missing != []:
-        raise ValueError(f"{path}: expected a run's summary, an object with {', '.join(SUMMARY_KEYS)}; "
-                         + (f"it lacks {', '.join(missing)}" if missing else f"got {type(summary).__name__}"))
+    expected = f"{path}: expected a run's summary, an object with {', '.join(SUMMARY_KEYS)}"
+    if not isinstance(summary, dict):
+        raise ValueError(f"{expected}; got {type(summary).__name__}")
+    missing = [key for key in SUMMARY_KEYS if key not in summary]
+    if missing:
+        raise ValueError(f"{expected}; it lacks {', '.join(missing)}")
     return summary
 
 

@@ -68,10 +68,7 @@ class Task:
         env = self.make_env()
         try:
             box_space(env.observation_space, f"{self.env_id}: observation_space")
-            try:
-                action_box(env.action_space)
-            except ValueError as err:
-                raise ValueError(f"{self.env_id}: {err}") from None
+            action_box(env.action_space, f"{self.env_id}: action_space")
             if cfg.N is None and env.spec.max_episode_steps is None:
                 raise ValueError(f"{self.env_id} has no time limit (spec.max_episode_steps is None); expected "
                                  "Config.N to bound an episode (a run's --N, a sweep's --set N=...)")
