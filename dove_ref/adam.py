@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dove_ref.checks import check_number
+from dove_ref.checks import check_finite, check_number
 
 
 class AdamState(NamedTuple):
@@ -44,7 +44,8 @@ def adam_step(
     beta2: float = 0.999,
     eps: float = 1e-8,
 ) -> tuple[dict[str, np.ndarray], AdamState]:
-    """One Adam step that descends `grads`. Returns new params and state; the inputs are not changed."""
+    """One Adam step that descends `grads`. Returns new params and state; the inputs are not changed.
+    A gradient of another shape than its parameter, or holding NaN or inf, raises ValueError."""
     check_number(lr, "adam lr", 0.0, np.inf, open_low=True, open_high=True)
     check_number(beta1, "adam beta1", 0.0, 1.0, open_high=True)
     check_number(beta2, "adam beta2", 0.0, 1.0, open_high=True)
@@ -53,6 +54,7 @@ def adam_step(
         if k not in state.m or getattr(g, "shape", None) != getattr(params.get(k), "shape", ()):
             raise ValueError(f"adam_step: gradient {k!r} of shape {getattr(g, 'shape', None)} does not match a "
                              f"trainable parameter (shape {getattr(params.get(k), 'shape', None)})")
+        check_finite(g, f"adam_step: gradient {k!r}")  # one NaN would turn its parameter and both moments NaN
     t = state.step + 1
     new_params = dict(params)
     m, v = dict(state.m), dict(state.v)

@@ -122,6 +122,10 @@ def test_an_empty_batch_passes_through_the_elementwise_blocks():
         ({"W": np.ones(3)}, {"lr": np.nan}, r"adam lr"),
         ({"W": np.ones(3)}, {"beta1": 1.0}, r"adam beta1: expected a number in \[0, 1\)"),
         ({"W": np.ones(3)}, {"eps": 0.0}, r"adam eps"),
+        ({"W": np.array([1.0, np.nan, 1.0])}, {},
+         r"gradient 'W': expected finite values, found 1 NaN/inf \(first at index \(1,\)"),
+        ({"W": np.array([1.0, 1.0, -np.inf])}, {},
+         r"gradient 'W': expected finite values, found 1 NaN/inf \(first at index \(2,\)"),
     ],
 )
 def test_adam_step_rejects_mismatched_gradients_and_bad_constants(grads, kw, match):
