@@ -60,8 +60,11 @@ def state_maps(agent: DOVE, obs: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def plane_maps(agent: DOVE, plane: Plane, size: int = 41) -> dict[str, np.ndarray]:
-    """`state_maps` on a size x size grid over `plane`: each map (size, size), plus the grid X, Y and labels."""
+    """`state_maps` on a size x size grid over `plane`: each map (size, size), plus the grid X, Y, the labels
+    and the bounds of the action's first dimension (action_low, action_high: the policy map's scale)."""
     X, Y = plane.grid(size)
     maps = state_maps(agent, plane.to_obs(X.ravel(), Y.ravel()))
     labels = {"x_label": np.array(plane.x_label), "y_label": np.array(plane.y_label)}
-    return {"X": X, "Y": Y, **labels, **{k: v.reshape(X.shape) for k, v in maps.items()}}
+    low, high = agent.action_space.low[0], agent.action_space.high[0]
+    bounds = {"action_low": np.float64(low), "action_high": np.float64(high)}
+    return {"X": X, "Y": Y, **labels, **bounds, **{k: v.reshape(X.shape) for k, v in maps.items()}}

@@ -18,16 +18,40 @@ from pathlib import Path
 import numpy as np
 
 from dove_ref.oracle_files import load_npz
-from dove_ref.run_files import first_reward_episode, read_json, read_records, read_summary, run_metric, sweep_run_dir
+from dove_ref.run_files import (
+    first_reward_episode,
+    read_config,
+    read_json,
+    read_records,
+    read_summary,
+    run_metric,
+    sweep_run_dir,
+)
 
 MAP_TITLES = {
-    "reward_mean": "learned reward, mean over particles",
-    "reward_std": "learned reward, std over particles",
+    "reward_mean": "learned reward r(s, pi(s)), particles' mean",
+    "reward_std": "learned reward r(s, pi(s)), particles' std",
     "value": "optimistic value V(s)",
     "return_std": "return std sigma(s), eq. (4)",
     "action": "policy pi(s)",
     "ucb": "UCB return mu + beta sigma, eq. (5)",
 }
+COLORBAR_LABELS = {
+    "reward_mean": "reward per step",
+    "reward_std": "reward per step",
+    "value": "discounted return",
+    "return_std": "discounted return",
+    "action": "action (first dimension)",
+    "ucb": "discounted return",
+}
+METRIC_LABELS = {
+    "return": "episodic return",
+    "goal_steps": "steps in goal region",
+    "mean_x_velocity": "forward velocity (m/s), episode mean",
+    "mean_healthy": "fraction of steps healthy",
+    "sigma": "return std sigma, episode mean",
+}
+"""Axis labels of the records' keys; any other key is its own label."""
 
 
 def _pyplot():
@@ -47,14 +71,20 @@ def require_matplotlib() -> None:
     _pyplot()
 
 
-def _map_panels(maps: dict[str, np.ndarray], keys: list[str], title: str, path: Path) -> Path:
+def _map_panels(maps: dict[str, np.ndarray], keys: list[str], title: str, path: Path,
+                titles: dict[str, str] | None = None, limits: dict[str, tuple[float, float]] | None = None) -> Path:
+    """One panel per key; `limits` fixes a key's colour scale (two figures meant to be compared share it).
+    The policy's scale is the action's range, centred, where the maps hold it (maps of older runs do not)."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
-    extent = [maps["X"].min(), maps["X"].max(), maps["Y"].min(), maps["Y"].max()]
     for ax, key in zip(axes[0], keys):
-        im = ax.imshow(maps[key], origin="lower", extent=extent, aspect="auto", cmap="viridis")
-        ax.set(title=MAP_TITLES[key], xlabel=str(maps["x_label"]), ylabel=str(maps["y_label"]))
-        fig.colorbar(im, ax=ax)
+        (vmin, vmax), cmap = (limits or {}).get(key, (None, None)), "viridis"
+        if key == "action" and "action_low" in maps:
+            (vmin, vmax), cmap = (float(maps["action_low"]), float(maps["action_high"])), "coolwarm"
+        # each cell centred on its grid point, as imshow's extent would not
+        im = ax.pcolormesh(maps["X"], maps["Y"], maps[key], shading="nearest", cmap=cmap, vmin=vmin, vmax=vmax)
+        ax.set(title={**MAP_TITLES, **(titles or {})}[key], xlabel=str(maps["x_label"]), ylabel=str(maps["y_label"]))
+        fig.colorbar(im, ax=ax, label=COLORBAR_LABELS[key])
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -78,6 +108,8 @@ def plot_learning(records: list[dict], path: Path, title: str, goal: bool = True
         labels = (("steps in goal region", "goal steps") if second == "goal_steps"
                   else (second, f"{second.removeprefix('mean_')}, episode mean"))
         axes[0, 1].set(xlabel="episode", ylabel=labels[0], title=labels[1])
+    for ax in axes[0]:
+        _integer_episodes(ax)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -91,26 +123,37 @@ def plot_run(run_dir: Path) -> list[Path]:
     if not (run_dir / "metrics.jsonl").exists():
         raise ValueError(f"{run_dir}: no metrics.jsonl; expected a run directory")
     records = read_records(run_dir)
-    goal = (read_summary(run_dir) or {}).get("goal", True)  # summaries written before the key: as then, with goal steps
-    written = [plot_learning(records, run_dir / "learning_curve.png", run_dir.name, goal)]
+    summary = read_summary(run_dir) or {}
+    goal = summary.get("goal", True)  # summaries written before the key: as then, with goal steps
+    run = f"{summary['task']} {summary['variant']} seed {summary['seed']}" if summary else run_dir.name
+    written = [plot_learning(records, run_dir / "learning_curve.png", run, goal)]
     map_files = sorted((run_dir / "maps").glob("ep*.npz"))
     if not map_files:
         return written
+    config = read_config(run_dir)
+    titles = {} if config is None or config.beta > 0 else {"value": "value V(s), beta = 0 (not optimistic)"}
     final = load_npz(map_files[-1])
     last = len(map_files) - 1
-    written.append(_map_panels(final, ["reward_mean", "reward_std"], f"(A) reward after episode {last}",
-                               run_dir / "fig1_reward.png"))
-    written.append(_map_panels(final, ["value", "return_std"], f"(B) value after episode {last}",
-                               run_dir / "fig1_value.png"))
-    written.append(_map_panels(final, ["action"], f"(C) policy after episode {last}", run_dir / "fig1_policy.png"))
+    for keys, name, panel in ((["reward_mean", "reward_std"], "reward", "A"), (["value", "return_std"], "value", "B"),
+                              (["action"], "policy", "C")):
+        written.append(_map_panels(final, keys, f"({panel}) {name} after episode {last}\n{run}",
+                                   run_dir / f"fig1_{name}.png", titles))
     first = first_reward_episode(records)
     if first is not None and (run_dir / "maps" / f"ep{first:03d}.npz").exists():
-        for label, ep in (("before", first - 1), ("after", first)):
-            written.append(_map_panels(
-                load_npz(run_dir / "maps" / f"ep{ep:03d}.npz"), ["value", "return_std"],
-                f"({'D' if label == 'before' else 'E'}) {label} episode {first}, the first with reward",
-                run_dir / f"fig1_{label}_first_reward.png"))
+        before, after = (load_npz(run_dir / "maps" / f"ep{ep:03d}.npz") for ep in (first - 1, first))
+        keys = ["value", "return_std"]
+        limits = {k: (min(before[k].min(), after[k].min()), max(before[k].max(), after[k].max())) for k in keys}
+        for label, maps in (("before", before), ("after", after)):
+            title = (f"({'D' if label == 'before' else 'E'}) {label} episode {first}, the first with reward\n"
+                     f"{run}; D and E share their colour scales")
+            written.append(_map_panels(maps, keys, title, run_dir / f"fig1_{label}_first_reward.png", titles, limits))
     return written
+
+
+def _integer_episodes(ax) -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
 def sweep_summaries(sweep_dir: Path) -> list[dict]:
@@ -134,7 +177,8 @@ def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
     episode, +- one std."""
     sweep_dir = Path(sweep_dir)
     curves: dict[str, list[list[float]]] = {}
-    for summary in sweep_summaries(sweep_dir):
+    summaries = sweep_summaries(sweep_dir)
+    for summary in summaries:
         run_dir = sweep_run_dir(sweep_dir, summary["variant"], summary["seed"])
         curves.setdefault(summary["variant"], []).append(run_metric(run_dir, metric))
     plt = _pyplot()
@@ -144,9 +188,15 @@ def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
         data = np.array([r + [np.nan] * (length - len(r)) for r in runs], dtype=np.float64)
         episodes = np.arange(1, length + 1)
         mean, std = np.nanmean(data, axis=0), np.nanstd(data, axis=0)  # every column has a run
-        ax.plot(episodes, mean, label=f"{variant} ({len(runs)} seeds)")
-        ax.fill_between(episodes, mean - std, mean + std, alpha=0.25)
-    ax.set(xlabel="episode", ylabel=metric, title=sweep_dir.name)
+        shorter = sum(len(r) < length for r in runs)
+        label = f"{variant} ({len(runs)} seeds" + (f"; {shorter} stopped early, averaged while they ran)" if shorter
+                                                   else ")")
+        (line,) = ax.plot(episodes, mean, label=label)
+        ax.fill_between(episodes, mean - std, mean + std, alpha=0.25, color=line.get_color())
+    task = summaries[0].get("task", sweep_dir.name)
+    ax.set(xlabel="episode", ylabel=METRIC_LABELS.get(metric, metric),
+           title=f"{task}: mean over seeds, shaded ± 1 std (ddof 0)")
+    _integer_episodes(ax)
     ax.legend()
     fig.tight_layout()
     path = sweep_dir / f"learning_curves_{metric}.png"

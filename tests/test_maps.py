@@ -41,3 +41,10 @@ def test_reward_std_is_the_population_std_and_value_the_value_network_at_each_st
     np.testing.assert_allclose(maps["reward_std"], np.sqrt(((r - mean) ** 2).sum(axis=0) / agent.config.M),
                                rtol=1e-10)
     assert np.array_equal(maps["value"], forward(agent.value, obs)[0][:, 0])
+
+
+def test_the_plane_maps_hold_the_action_bounds_for_the_policy_maps_scale(agent):
+    maps = plane_maps(agent, PLANE, size=3)
+    low, high = agent.action_space.low[0], agent.action_space.high[0]
+    assert (maps["action_low"], maps["action_high"]) == (low, high) and low < high
+    assert maps["action_low"].dtype == maps["action_high"].dtype == np.float64

@@ -620,6 +620,45 @@ def test_plot_draws_the_maps_and_the_learning_curve(tmp_path):
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
 
+def test_the_maps_name_the_run_label_their_colour_bars_and_share_scales_where_compared(tmp_path, monkeypatch):
+    """D and E (before and after the first reward) share each map's colour scale, so that a drop in sigma shows as
+    one; the policy's scale is the action's range. Skipped without matplotlib."""
+    pytest.importorskip("matplotlib")
+    from matplotlib.figure import Figure
+
+    from dove_ref.oracle_files import load_npz
+    from dove_ref.plots import plot_run
+
+    main(tiny_task(), tiny_argv(tmp_path, episodes=2))
+    lines = (tmp_path / "metrics.jsonl").read_text().splitlines()
+    found = {**json.loads(lines[1]), "goal_steps": 1}  # as if episode 2 had found the reward
+    (tmp_path / "metrics.jsonl").write_text("\n".join([lines[0], json.dumps(found)]) + "\n")
+    drawn = {}
+    monkeypatch.setattr(Figure, "savefig", lambda fig, path, **_: drawn.update({Path(path).name: fig}))
+    plot_run(tmp_path)
+    panels = {name: [(ax.get_title(), ax.collections[0]) for ax in fig.axes if ax.collections and ax.get_title()]
+              for name, fig in drawn.items() if name.startswith("fig1_")}
+    assert sorted(panels) == ["fig1_after_first_reward.png", "fig1_before_first_reward.png", "fig1_policy.png",
+                              "fig1_reward.png", "fig1_value.png"]
+    for name, fig in drawn.items():
+        assert "sparse_pendulum dove seed 0" in fig._suptitle.get_text(), name
+        bars = [ax.get_ylabel() for ax in fig.axes if not ax.get_title()]  # colour bars have no title
+        assert name == "learning_curve.png" or (bars and all(bars)), name
+    before, after = (load_npz(tmp_path / "maps" / f"ep00{ep}.npz") for ep in (1, 2))
+    for i, key in enumerate(("value", "return_std")):
+        shared = (min(before[key].min(), after[key].min()), max(before[key].max(), after[key].max()))
+        for name in ("fig1_before_first_reward.png", "fig1_after_first_reward.png"):
+            assert panels[name][i][1].get_clim() == shared, (name, key)
+    [(policy_title, policy)] = panels["fig1_policy.png"]
+    assert policy_title == "policy pi(s)" and policy.get_clim() == (-2.0, 2.0) and policy.get_cmap().name == "coolwarm"
+    [(value_title, _), _] = panels["fig1_value.png"]
+    assert value_title == "optimistic value V(s)"
+    main(tiny_task(), [*tiny_argv(tmp_path / "dve"), "--variant", "dve"])
+    plot_run(tmp_path / "dve")
+    value_axes = next(ax for ax in drawn["fig1_value.png"].axes if ax.collections and ax.get_title())
+    assert value_axes.get_title() == "value V(s), beta = 0 (not optimistic)"
+
+
 def test_the_learning_curve_sets_the_return_beside_goal_steps_or_else_an_info_mean(tmp_path, monkeypatch):
     """The second panel is the goal steps of a task with a goal, the hopper's mean_x_velocity, or none for an env id
     without either. Skipped without matplotlib."""

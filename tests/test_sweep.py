@@ -349,6 +349,7 @@ def test_the_sweep_plot_draws_mean_and_std_over_seeds_to_the_longest_run(tmp_pat
     """A run stopped early (diverged) leaves the others' episodes after its last one to be drawn."""
     pytest.importorskip("matplotlib", reason="matplotlib is not installed (pip install -e '.[plot]')")
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
     from dove_ref import plots
 
@@ -360,9 +361,16 @@ def test_the_sweep_plot_draws_mean_and_std_over_seeds_to_the_longest_run(tmp_pat
         return fill_between(ax, x, y1, y2, **kwargs)
 
     monkeypatch.setattr(Axes, "fill_between", record)
+    figures = []
+    monkeypatch.setattr(Figure, "savefig", lambda fig, *_, **__: figures.append(fig))
     plots.plot_sweep(tmp_path)
     [(episodes, low, high)] = bands
     assert episodes.tolist() == [1, 2, 3] and low.tolist() == [1.0, 2.0, 3.0] and high.tolist() == [3.0, 6.0, 3.0]
+    [ax] = figures[0].axes
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["dove (2 seeds; 1 stopped early, averaged while "
+                                                                   "they ran)"]
+    assert ax.get_ylabel() == "episodic return" and "mean over seeds, shaded ± 1 std" in ax.get_title()
+    assert all(float(t).is_integer() for t in ax.get_xticks())
 
 
 def test_a_sweep_summary_of_other_entries_is_named_not_a_key_error(tmp_path):
