@@ -16,10 +16,10 @@ from dove_ref.adam import adam_init, adam_step
 from dove_ref.checkpoint import agent_state
 from dove_ref.iteration import policy_value_step
 from dove_ref.memory import initial_states
-from dove_ref.mlp import trainable_keys
+from dove_ref.mlp import predict, trainable_keys
 from dove_ref.networks import squash_penalty
 from dove_ref.rollout import ucb_returns, ucb_rollout, ucb_rollout_backward
-from dove_ref.value import value_loss
+from dove_ref.value import explained_variance, value_loss
 from tests.builders import TINY_AGENT as TINY
 from tests.builders import ready_agent
 
@@ -529,3 +529,117 @@ def test_a_replaced_config_takes_effect_everywhere_and_may_not_change_what_built
 def test_policy_value_step_keeps_its_old_import_path() -> None:
     """Moved from agent.py to iteration.py; `from dove_ref.agent import policy_value_step` is documented."""
     assert agent_module.policy_value_step is policy_value_step
+
+
+def test_the_perturbation_floor_is_in_units_of_the_observation_scale():
+    env = Drift()  # half-range 10
+    cfg = dataclasses.replace(TINY, perturb_scale=2.0, perturb_floor=0.05)
+    agent = DOVE(env.observation_space, env.action_space, cfg)
+    state, k = np.array([1.0, -2.0]), 5
+    agent.memory = agent.memory.add(np.tile(state, (k, 1)), np.zeros((k, 1)), np.tile(state, (k, 1)), np.zeros(k))
+    draws = copy.deepcopy(agent.start_rng)
+    s0 = agent.initial_states()
+    draws.integers(k, size=cfg.batch_size)
+    noise = draws.standard_normal((cfg.batch_size, 2))
+    np.testing.assert_allclose(s0, state + 2.0 * 0.05 * 10.0 * noise, rtol=1e-15)  # std(D) = 0: the floor
+
+
+def test_the_model_normaliser_floors_are_in_units_of_the_spaces():
+    obs = spaces.Box(-10.0, 10.0, (2,), np.float64)
+    agent = DOVE(obs, OFF_CENTRE_ACT, TINY)  # action half-ranges [0.5, 2]
+    k, s, a = 4, np.tile([1.0, 2.0], (4, 1)), np.tile([0.5, 4.0], (4, 1))
+    agent.memory = agent.memory.add(s, a, s, np.zeros(k))  # constant data: every std is its floor
+    agent.train_model()
+    np.testing.assert_allclose(agent.model["in_std"], TINY.input_std_floor * np.array([10.0, 10.0, 0.5, 2.0]))
+    np.testing.assert_allclose(agent.model["out_std"], [0.05 * 10.0, 0.05 * 10.0, TINY.reward_std_floor])
+
+
+def test_a_projection_is_applied_to_the_unclipped_draws():
+    """A task's projection replaces the clip to the Box: the pendulum's perturbed thdot may lie beyond +-8."""
+    from dove_envs.sparse_pendulum import project_observation
+
+    env = gym.make("dove_envs/SparsePendulum-v0")
+    cfg = dataclasses.replace(TINY, perturb_scale=2.0, batch_size=64)
+    agent = DOVE(env.observation_space, env.action_space, cfg, project_states=project_observation)
+    rng = np.random.default_rng(0)
+    th, thdot = rng.uniform(-np.pi, np.pi, 50), rng.uniform(-7.9, 7.9, 50)
+    states = np.stack([np.cos(th), np.sin(th), thdot], axis=1)
+    agent.memory = agent.memory.add(states, np.zeros((50, 1)), states, np.zeros(50))
+    draws = copy.deepcopy(agent.start_rng)
+    s0 = agent.initial_states()
+    raw = initial_states(agent.memory, draws, cfg.batch_size, cfg.perturb_scale, agent.start_floor)
+    np.testing.assert_array_equal(s0, project_observation(raw))
+    assert np.abs(s0[:, 2]).max() > 8.0
+
+
+def test_v_is_rescaled_to_the_first_batchs_targets_before_the_first_policy_step(monkeypatch):
+    """Once, at b = 1, to the first batch's UCB targets with Config.value_std_floor, leaving V(s) unchanged."""
+    for floor in (1e-6, 1e3):  # below the targets' std, and above it
+        agent, _ = ready_agent(dataclasses.replace(TINY, B=1, value_std_floor=floor))
+        seen, real = [], agent_module.policy_value_step
+
+        def spy(policy, value, model, policy_opt, value_opt, s0, *args, real=real, seen=seen, **kwargs):
+            seen.append((policy, value, s0))
+            return real(policy, value, model, policy_opt, value_opt, s0, *args, **kwargs)
+
+        monkeypatch.setattr(agent_module, "policy_value_step", spy)
+        before = agent.value
+        agent.improve()
+        policy, value, s0 = seen[0]
+        target = ucb_returns(policy, agent.model, before, s0, **agent.rollout_kwargs).ucb
+        assert value["out_mean"][0] == target.mean()
+        assert value["out_std"][0] == max(target.std(), floor)
+        np.testing.assert_allclose(predict(value, s0), predict(before, s0), rtol=1e-10, atol=1e-12)
+
+
+class Short(gym.Env):
+    """Terminates after 5 steps; in the goal on steps 1-3; info x = 1 on every step."""
+
+    observation_space = spaces.Box(-10.0, 10.0, (2,), np.float64)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float64)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(2), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.zeros(2), 0.0, self.t == 5, False, {"in_goal": self.t <= 3, "x": 1.0}
+
+
+def test_collect_counts_every_goal_step_and_averages_info_over_the_episodes_steps():
+    env = Short()
+    agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, N=20))
+    record = agent.collect(env, info_keys=("x",))
+    assert record["steps"] == 5 and record["goal_steps"] == 3 and record["mean_x"] == 1.0
+
+
+def test_the_records_explained_variance_is_of_v_against_fresh_targets_of_the_last_batch(monkeypatch):
+    agent, _ = ready_agent(dataclasses.replace(TINY, value_std_floor=1e-3))  # below both spreads: the floor hides none
+    batches, real = [], agent.initial_states
+    monkeypatch.setattr(agent, "initial_states", lambda: batches.append(real()) or batches[-1])
+    record = agent.improve()
+    s0 = batches[-1]
+    fresh = ucb_returns(agent.policy, agent.model, agent.value, s0, **agent.rollout_kwargs).ucb
+    v0 = predict(agent.value, s0)[:, 0]
+    expected = 1.0 - np.var(fresh - v0) / max(fresh.std(), agent.config.value_std_floor) ** 2
+    assert np.isclose(record["explained_variance"], expected, rtol=1e-12, atol=0)
+    assert record["explained_variance"] == explained_variance(v0, fresh, agent.config.value_std_floor)
+
+
+def test_policy_value_step_returns_j_and_the_mean_sigma_of_its_rollout():
+    agent, s0 = ready_agent()
+    out, _ = ucb_rollout(agent.policy, agent.model, agent.value, s0, **agent.rollout_kwargs)
+    _, (J, sigma, _) = policy_value_step(agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt,
+                                         s0, agent.config)
+    assert J == out.J and sigma == out.sigma.mean() and out.sigma.std() > 0
+
+
+def test_s0_at_bounds_counts_a_state_with_one_coordinate_on_a_bound():
+    env = Drift()  # Box +-10; floor 0.05 x 10, x 2: noise std 1 in each coordinate
+    agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, batch_size=64))
+    k, state = 5, np.array([9.999, 0.0])  # x next to its bound, y far from both
+    agent.memory = agent.memory.add(np.tile(state, (k, 1)), np.zeros((k, 1)), np.tile(state, (k, 1)), np.zeros(k))
+    at_bounds = agent.improve()["s0_at_bounds"]
+    assert 0.3 < at_bounds < 0.7  # about half the draws push x past 10; y never reaches +-10

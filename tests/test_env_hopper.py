@@ -239,3 +239,15 @@ def test_the_torque_acts_during_every_substep():
     obs, *_, info = env.step(np.array([0.0, 0.0, 1.0]))
     assert info["max_penetration"] == 0.0 and obs[0] > 1.2  # still in the air
     assert 0.355 < obs[10] < 0.735
+
+
+def test_a_hopper_state_on_a_healthy_bound_is_unhealthy():
+    """The healthy ranges are open intervals: a state on a bound is unhealthy, the next float inside it healthy."""
+    env = hopper.HopperEnv()
+    qpos = hopper_body.INIT_QPOS.copy()
+    for index, bound in ((1, 0.7), (2, 0.2), (2, -0.2)):
+        q = qpos.copy()
+        q[index] = bound
+        assert not env._healthy(q, np.zeros(6)), (index, bound)
+        q[index] = np.nextafter(bound, qpos[index])
+        assert env._healthy(q, np.zeros(6)), (index, bound)

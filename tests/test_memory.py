@@ -263,3 +263,24 @@ def test_fit_model_stops_with_an_error_naming_the_model_loss():
             model, adam_init(model, trainable_keys(model)), memory, [np.random.default_rng(i) for i in range(2)],
             steps=3, batch_size=4, lr=1e-3, input_floor=np.full(2, 0.1), target_floor=np.full(2, 0.05), adam={},
         )
+
+
+def test_refit_normalizers_fits_the_state_change_and_the_reward():
+    """The model's output normaliser is fitted to its targets s' - s and r (g_i predicts the change), not s - s'."""
+    rng = np.random.default_rng(0)
+    s, a = rng.standard_normal((50, 2)), rng.standard_normal((50, 1))
+    d, r = rng.standard_normal((50, 2)) + np.array([3.0, -2.0]), rng.standard_normal(50) + 5.0
+    memory = Memory.empty(2, 1).add(s, a, s + d, r)
+    model = init_model(rng, 2, 1, Config(M=2, model_hidden=(4,)))
+    model = ensemble.refit_normalizers(model, memory, np.full(3, 1e-6), np.full(3, 1e-6))
+    np.testing.assert_allclose(model["out_mean"], np.append((s + d - s).mean(axis=0), r.mean()), rtol=1e-12)
+    np.testing.assert_allclose(model["out_std"], np.append((s + d - s).std(axis=0), r.std()), rtol=1e-12)
+    np.testing.assert_allclose(model["in_mean"], np.concatenate([s, a], axis=1).mean(axis=0), rtol=1e-12)
+
+
+def test_minibatch_indices_draw_only_the_permutations_they_use():
+    """An unused epoch would change every later episode's batches: the stream goes on where the last one left it."""
+    rng, stream = np.random.default_rng(0), np.random.default_rng(0)
+    ensemble.minibatch_indices(rng, 10, 5, 4)  # 20 indices: exactly two epochs
+    stream.permutation(10), stream.permutation(10)
+    np.testing.assert_array_equal(rng.permutation(10), stream.permutation(10))

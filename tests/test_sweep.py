@@ -380,3 +380,14 @@ def test_a_sweep_summary_of_other_entries_is_named_not_a_key_error(tmp_path):
         (tmp_path / "summary.json").write_text(text)
         with pytest.raises(ValueError, match=f"summary.json: expected a sweep's list of run summaries.*{match}"):
             sweep_summaries(tmp_path)
+
+
+def test_a_sweep_skips_a_stopped_run_asked_for_more_episodes(tmp_path):
+    """A run stopped on the divergence check would stop again: it counts as finished, whatever K."""
+    out = tmp_path / "sweep"
+    directory = out / "dve-seed0"
+    run(TASKS["sparse_pendulum"], run_config("sparse_pendulum", "dve", 0, {"K": 1, **TINY}), directory,
+        variant="dve", quiet=True)
+    summary = json.loads((directory / "summary.json").read_text())
+    write_json(directory / "summary.json", {**summary, "stopped": "policy objective J (eq. 6) = 1e9 exceeds ..."})
+    assert plan("sparse_pendulum", ["dve"], [0], out, {"K": 2, **TINY}) == [("dve", 0, directory, "skip")]
