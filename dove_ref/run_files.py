@@ -140,6 +140,15 @@ def run_files(run_dir: Path) -> list[Path]:
     return found + [p for pattern in FIGURES for p in sorted(run_dir.glob(pattern))]
 
 
+def is_sweep_dir(directory: Path) -> bool:
+    """Whether directory/summary.json is a sweep's list of run summaries (a run's is one object)."""
+    path = Path(directory) / "summary.json"
+    try:
+        return path.is_file() and isinstance(json.loads(path.read_text()), list)
+    except (OSError, ValueError):
+        return False
+
+
 def clear_run(run_dir: Path) -> None:
     """Remove the files of a run from run_dir (`run_files`), and maps/ if that leaves it empty."""
     for path in run_files(run_dir):
@@ -191,6 +200,9 @@ def check_run_dir(task: str, cfg: Config, run_dir: Path, *, resume: bool, overwr
     there (`check_resume`); a fresh run needs a directory without a run's files, or `overwrite`."""
     if resume and overwrite:
         raise ValueError("--resume continues the run in --out and --overwrite replaces it: give one of them")
+    if is_sweep_dir(run_dir):  # --overwrite would remove the sweep's summary.json; the run would sit beside its runs
+        raise ValueError(f"{run_dir} is a sweep's directory (its summary.json lists the sweep's runs); a run of the "
+                         f"sweep is in {run_dir}/<variant>-seed<seed>: give that as --out, or another directory")
     maps = Path(run_dir) / "maps"
     if maps.exists() and not maps.is_dir():
         raise ValueError(f"{maps}: a file where a run keeps its maps directory; move it, or give another --out")

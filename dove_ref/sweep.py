@@ -34,9 +34,11 @@ from dove_ref.flags import Once, parse_field, positive_int, seed_int
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import (
     config_differences,
+    is_sweep_dir,
     make_dir,
     read_config,
     read_summary,
+    run_files,
     sweep_run_dir,
     write_json,
 )
@@ -118,14 +120,18 @@ def _status(task_name: str, cfg: Config, directory: Path) -> str:
 def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
          overrides: dict | None = None) -> list[tuple[str, int, Path, str]]:
     """(variant, seed, directory, 'run' | 'resume' | 'skip') per run of the sweep, in (variant, seed)
-    order; ValueError, before anything runs, for an unknown task, a repeated variant or seed, or run
-    directories that hold another Config's runs (each named, with the fields that differ)."""
+    order; ValueError, before anything runs, for an unknown task, a repeated variant or seed, an `out` that
+    holds a run, or run directories that hold another Config's runs (each named, with the fields that differ)."""
     get_task(task_name)  # a task's name or a gymnasium env id, else ValueError
     if "seed" in (overrides or {}):
         raise ValueError("overrides: seed is set by --seeds, not per sweep")
     check_variants(variants, overrides or {})
     _check_unique("variants", variants)
     _check_unique("seeds", seeds)
+    own = {"summary.json"} if is_sweep_dir(out) else set()  # the sweep's own list of its runs
+    found = sorted({p.relative_to(out).parts[0] for p in run_files(Path(out))} - own)
+    if found:  # the sweep would write its summary.json over the run's
+        raise ValueError(f"{out} holds a run ({', '.join(found)}), not a sweep's runs; give the sweep another --out")
     jobs, problems = [], []
     for v in variants:
         for s in seeds:

@@ -391,3 +391,26 @@ def test_a_sweep_skips_a_stopped_run_asked_for_more_episodes(tmp_path):
     summary = json.loads((directory / "summary.json").read_text())
     write_json(directory / "summary.json", {**summary, "stopped": "policy objective J (eq. 6) = 1e9 exceeds ..."})
     assert plan("sparse_pendulum", ["dve"], [0], out, {"K": 2, **TINY}) == [("dve", 0, directory, "skip")]
+
+
+def test_a_sweep_refuses_an_out_that_holds_a_run_and_a_run_refuses_a_sweeps_directory(tmp_path):
+    """Either would write its summary.json over the other's (and --overwrite would remove the sweep's)."""
+    overrides = {"K": 1, **TINY}
+    run_dir, sweep_dir = tmp_path / "run", tmp_path / "sweep"
+    run(TASKS["sparse_pendulum"], run_config("sparse_pendulum", "dve", 0, overrides), run_dir, variant="dve",
+        quiet=True)
+    kept = (run_dir / "summary.json").read_text()
+    with pytest.raises(ValueError, match=r"run holds a run \(checkpoint.npz, config.json, maps, metrics.jsonl, "
+                                         r"summary.json\), not a sweep's runs; give the sweep another --out"):
+        plan("sparse_pendulum", ["dve"], [0], run_dir, overrides)
+    assert (run_dir / "summary.json").read_text() == kept
+    sweep("sparse_pendulum", ["dve"], [0], sweep_dir, overrides=overrides, workers=1)
+    assert plan("sparse_pendulum", ["dve"], [0], sweep_dir, overrides) == [("dve", 0, sweep_dir / "dve-seed0",
+                                                                           "skip")]
+    cfg = run_config("sparse_pendulum", "dve", 0, overrides)
+    for resume, overwrite in ((False, False), (False, True), (True, False)):
+        with pytest.raises(ValueError, match=r"sweep is a sweep's directory \(its summary.json lists the sweep's "
+                                             r"runs\); a run of the sweep is in .*sweep/<variant>-seed<seed>"):
+            run(TASKS["sparse_pendulum"], cfg, sweep_dir, variant="dve", quiet=True, resume=resume,
+                overwrite=overwrite)
+    assert isinstance(json.loads((sweep_dir / "summary.json").read_text()), list)
