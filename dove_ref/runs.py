@@ -262,8 +262,13 @@ def main(task: Task, argv: list[str] | None = None) -> dict:
         parser.error(str(err))
     keep_freed_memory()
     set_threads(args.elementwise_threads)
-    summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume,
-                  overwrite=args.overwrite, quiet=args.quiet)
+    try:
+        summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume,
+                      overwrite=args.overwrite, quiet=args.quiet)
+    except KeyboardInterrupt:  # Ctrl-C: the traceback would only say where in the episode it came
+        print(f"\n# interrupted: {out} keeps the episodes the run finished; the same command with --resume "
+              "continues it", file=sys.stderr, flush=True)
+        raise SystemExit(130) from None
     if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
         raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)
     if not args.quiet:

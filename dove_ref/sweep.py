@@ -21,6 +21,8 @@ import argparse
 import dataclasses
 import multiprocessing
 import os
+import signal
+import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -67,7 +69,9 @@ def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) 
 
 def _init_worker(parent: int) -> None:
     """Initializer of a local sweep's workers: keep freed memory (runs.keep_freed_memory) and exit with
-    the sweep (_stop_with)."""
+    the sweep (_stop_with), which also takes them with it on Ctrl-C: they ignore its SIGINT, which would print
+    a traceback per worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     keep_freed_memory()
     _stop_with(parent)
 
@@ -170,12 +174,17 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
             os.environ.setdefault(name, "1")
         # spawned, not forked: a forked worker keeps the parent's BLAS threads, whatever the variables say
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
-                                 initializer=_init_worker, initargs=(os.getpid(),)) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
+                                   initializer=_init_worker, initargs=(os.getpid(),))
+        try:
             task = get_task(task_name)
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
                 print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)
+        except BaseException:  # Ctrl-C or a failed run: waiting here for the other runs' episodes would hang a
+            pool.shutdown(wait=False, cancel_futures=True)  # second Ctrl-C; the workers exit with the sweep
+            raise
+        pool.shutdown()
     summaries = [read_summary(d) for _, _, d, _ in jobs]
     write_json(out / "summary.json", summaries)
     return summaries
@@ -290,8 +299,14 @@ def main(argv: list[str] | None = None) -> list[dict]:
         make_dir(out)  # last: a refused run makes no directory
     except (ValueError, ImportError) as err:
         parser.error(str(err))
-    summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
-                      ray_address=args.ray)
+    try:
+        summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
+                          ray_address=args.ray)
+    except KeyboardInterrupt:  # Ctrl-C
+        print("\n# interrupted: each run keeps the episodes it finished; the same command again resumes them",
+              file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(130)  # not sys.exit, whose pool handler would wait for the workers' episodes; they exit with us
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
             print(table(out, summaries, metric, goal=task.goal), flush=True)

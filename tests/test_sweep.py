@@ -109,6 +109,42 @@ def test_workers_of_a_killed_sweep_stop(tmp_path):
                 os.kill(w, signal.SIGKILL)
 
 
+@pytest.mark.parametrize("script", ["sweep", "run"])
+def test_ctrl_c_twice_stops_a_sweep_or_a_run_at_once_with_a_message_not_a_traceback(script, tmp_path):
+    """Ctrl-C reaches the whole process group, workers included, and is often pressed twice: the second used to
+    hang the sweep in its pool's shutdown, with its worker still running."""
+    if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
+        pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
+    tiny = [f"{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
+    cmd = ([sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
+            "--workers", "1", "--out", str(tmp_path), "--episodes", "500", "--set", *tiny] if script == "sweep"
+           else [sys.executable, "examples/sparse_pendulum.py", "--out", str(tmp_path / "dove-seed0"), "--episodes",
+                 "500", *(f"--{item}" for item in tiny)])
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # its own process group, as a terminal's foreground job
+    metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
+    deadline = time.monotonic() + 120
+    while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
+        assert time.monotonic() < deadline and proc.poll() is None, "it never got going"
+        time.sleep(0.2)
+    workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    assert (script == "sweep") == bool(workers)
+    try:
+        for _ in range(2):
+            os.killpg(proc.pid, signal.SIGINT)
+            time.sleep(0.3)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 130 and "# interrupted: " in err and "Traceback" not in err, err
+        deadline = time.monotonic() + 15
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "the sweep's worker outlived it"
+    finally:  # a failing test must not leave them behind
+        for pid in [proc.pid, *workers]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
 def test_sweep_set_values_are_read_as_the_run_scripts_flags_and_checked_before_any_run(capsys, tmp_path):
     task = TASKS["sparse_mountain_car"]
     assert parse_overrides(task, ["value_hidden=128", "policy_hidden=32,16", "gamma=0.9", "B=50",
