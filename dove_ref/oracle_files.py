@@ -125,7 +125,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("files", nargs="+")
     p.add_argument("--rtol", type=tolerance, default=1e-13, help="a finite number >= 0 (default 1e-13)")
     p = sub.add_parser("golden", help="regenerate the golden files")
-    p.add_argument("directory", nargs="?", default="tests/golden")
+    p.add_argument("directory", nargs="?", default="tests/golden",
+                   help="where to write them (default tests/golden, from the current directory)")
     sub.add_parser("keys", help="print the case and output keys as markdown tables")
     args = parser.parse_args(argv)
 
@@ -178,7 +179,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 status = max(status, 1)
         return status
     if args.command == "golden":
-        for path in oracle.write_golden(args.directory):
+        directory = Path(args.directory)
+        if any(p.exists() and not p.is_dir() for p in (directory, *directory.parents)):
+            parser.error(f"golden: {directory}: a file is in the way of the directory")
+        for path in oracle.write_golden(directory):
             print(f"wrote {path} ({path.stat().st_size} bytes)")
         return 0
     print(f"Case keys\n\n{oracle.key_table(oracle.CASE_KEYS)}\n\nOutput keys\n\n{oracle.key_table(oracle.OUTPUT_KEYS)}")

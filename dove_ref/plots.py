@@ -20,6 +20,7 @@ import numpy as np
 from dove_ref.oracle_files import load_npz
 from dove_ref.run_files import (
     first_reward_episode,
+    is_sweep_dir,
     read_config,
     read_json,
     read_records,
@@ -121,7 +122,8 @@ def plot_run(run_dir: Path) -> list[Path]:
     """Figure 1's panels for one run directory; returns the files written."""
     run_dir = Path(run_dir)
     if not (run_dir / "metrics.jsonl").exists():
-        raise ValueError(f"{run_dir}: no metrics.jsonl; expected a run directory")
+        hint = "; it is a sweep's: add --sweep" if is_sweep_dir(run_dir) else ""
+        raise ValueError(f"{run_dir}: no metrics.jsonl; expected a run directory{hint}")
     records = read_records(run_dir)
     summary = read_summary(run_dir) or {}
     goal = summary.get("goal", True)  # summaries written before the key: as then, with goal steps
@@ -240,16 +242,17 @@ def _last_mean(values: list[float], last: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Figures of a DOVE run or sweep.")
+    parser = argparse.ArgumentParser(prog="python -m dove_ref.plots", description="Figures of a DOVE run or sweep.")
     parser.add_argument("directory", type=Path)
     parser.add_argument("--sweep", action="store_true", help="the directory is a sweep: draw learning curves")
-    parser.add_argument("--metric", default="return",
-                        help="sweep metric: a key of the runs' records (return, goal_steps, mean_x_velocity, ...)")
+    parser.add_argument("--metric", nargs="+", default=["return"],
+                        help="sweep metrics, one figure each: keys of the runs' records (return, goal_steps, "
+                             "mean_x_velocity, ...; default return)")
     args = parser.parse_args(argv)
     if not args.directory.is_dir():
         parser.error(f"{args.directory}: no such directory")
     try:
-        paths = [plot_sweep(args.directory, args.metric)] if args.sweep else plot_run(args.directory)
+        paths = [plot_sweep(args.directory, m) for m in args.metric] if args.sweep else plot_run(args.directory)
     except (ValueError, ImportError) as err:
         parser.error(str(err))
     for path in paths:

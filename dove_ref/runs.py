@@ -75,7 +75,7 @@ def build_parser(task: Task) -> argparse.ArgumentParser:
     parser.add_argument("--overwrite", action="store_true",
                         help="replace a run already in --out (its files are removed first); without it, a run "
                              "that is not --resume refuses a directory that holds one")
-    parser.add_argument("--quiet", action="store_true", help="no per-episode lines")
+    parser.add_argument("--quiet", action="store_true", help="no per-episode lines, no last line")
     parser.add_argument("--elementwise-threads", type=positive_int, default=1, metavar="N",
                         help="share the networks' elementwise work among N threads (same numbers; see "
                              "dove_ref.blocks: faster only with OPENBLAS_THREAD_TIMEOUT=14 in the environment)")

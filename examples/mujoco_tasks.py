@@ -21,5 +21,6 @@ if __name__ == "__main__":
         print(f"{usage}\n\n{__doc__}flags: python examples/mujoco_tasks.py TASK --help")
         sys.exit(0)
     if len(sys.argv) < 2 or sys.argv[1] not in MUJOCO_TASKS:
-        sys.exit(usage)
+        given = f"unknown task {sys.argv[1]!r}" if len(sys.argv) > 1 else "a task is needed"
+        sys.exit(f"{usage}\nmujoco_tasks.py: error: {given}; expected one of {', '.join(MUJOCO_TASKS)}")
     main(TASKS[sys.argv[1]], sys.argv[2:])

@@ -879,3 +879,12 @@ def test_torch_implementation_agrees(capsys):
     assert status == 0, printed
     assert f"OK: every key of {4 + len(golden)} cases" in printed and "dJ/policy/W0" in printed
     assert all(f"{path.stem}: {path}, its stored outputs" in printed for path in golden) and len(golden) == 4
+
+
+def test_golden_into_a_path_through_a_file_is_a_usage_error(tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    for directory in (tmp_path / "f", tmp_path / "f" / "golden"):
+        with pytest.raises(SystemExit) as exit_info:
+            oracle.main(["golden", str(directory)])
+        assert exit_info.value.code == 2
+        assert f"golden: {directory}: a file is in the way of the directory" in capsys.readouterr().err

@@ -152,6 +152,7 @@ def test_the_mujoco_example_prints_its_usage_without_mujoco():
     assert helped.returncode == 0 and "reacher_mujoco" in helped.stdout and "TASK --help" in helped.stdout
     wrong = subprocess.run([sys.executable, script, "pendulum"], capture_output=True, text=True)
     assert wrong.returncode == 1 and wrong.stderr.startswith("usage: python examples/mujoco_tasks.py")
+    assert "mujoco_tasks.py: error: unknown task 'pendulum'; expected one of reacher_mujoco, " in wrong.stderr
 
 
 def test_random_baseline_prints_a_line_per_seed():

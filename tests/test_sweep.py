@@ -314,6 +314,12 @@ def test_the_sweep_plot_draws_the_runs_of_its_summary_and_names_a_directory_with
         with pytest.raises(SystemExit):
             plots.main(["--sweep", str(directory)])
         assert message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        plots.main([str(tmp_path)])
+    assert "no metrics.jsonl; expected a run directory; it is a sweep's: add --sweep" in capsys.readouterr().err
+    plots.main(["--sweep", str(tmp_path), "--metric", "return", "goal_steps"])
+    assert capsys.readouterr().out.split() == [str(tmp_path / f"learning_curves_{m}.png") for m in ("return",
+                                                                                                     "goal_steps")]
 
 
 def test_a_table_of_a_task_without_a_goal_has_no_reward_column(tmp_path):
