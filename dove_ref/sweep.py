@@ -181,8 +181,8 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
             for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
                 stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
                 print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)
-        except BaseException:  # Ctrl-C or a failed run: waiting here for the other runs' episodes would hang a
-            pool.shutdown(wait=False, cancel_futures=True)  # second Ctrl-C; the workers exit with the sweep
+        except BaseException:  # Ctrl-C: waiting here for the workers' episodes would hang on a second Ctrl-C;
+            pool.shutdown(wait=False, cancel_futures=True)  # main() exits at once, and they with it (_stop_with)
             raise
         pool.shutdown()
     summaries = [read_summary(d) for _, _, d, _ in jobs]
