@@ -141,12 +141,14 @@ def run_files(run_dir: Path) -> list[Path]:
 
 
 def is_sweep_dir(directory: Path) -> bool:
-    """Whether directory/summary.json is a sweep's list of run summaries (a run's is one object)."""
+    """Whether directory/summary.json is a sweep's list of run summaries (a run's is one object, and a run
+    writes its config.json first: with one, the list is a run's damaged summary)."""
     path = Path(directory) / "summary.json"
     try:
-        return path.is_file() and isinstance(json.loads(path.read_text()), list)
+        listed = path.is_file() and isinstance(json.loads(path.read_text()), list)
     except (OSError, ValueError):
         return False
+    return listed and not (Path(directory) / "config.json").exists()
 
 
 def clear_run(run_dir: Path) -> None:

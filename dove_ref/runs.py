@@ -58,7 +58,10 @@ a single particle with a greedy value (Appendix C)."""
 def build_parser(task: Task) -> argparse.ArgumentParser:
     """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, --overwrite, --quiet,
     --elementwise-threads, and every Config field (flags.add_config_flags)."""
-    parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.")
+    # a short usage line: argparse's own lists every Config field (about 40 lines) above each usage error
+    parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.", usage="%(prog)s [--variant V] "
+                                     "[--seed S] [--episodes K] [--out DIR] [--resume] [--plot] [--FIELD VALUE ...] "
+                                     "(--help lists every flag)")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove",
                         help="dove (M particles, beta > 0), dve (beta = 0) or single (M = 1, beta = 0)")
     parser.add_argument("--episodes", type=positive_int, dest="K", metavar="K", default=argparse.SUPPRESS,

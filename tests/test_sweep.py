@@ -120,8 +120,10 @@ def test_ctrl_c_twice_stops_a_sweep_or_a_run_at_once_with_a_message_not_a_traceb
             "--workers", "1", "--out", str(tmp_path), "--episodes", "500", "--set", *tiny] if script == "sweep"
            else [sys.executable, "examples/sparse_pendulum.py", "--out", str(tmp_path / "dove-seed0"), "--episodes",
                  "500", *(f"--{item}" for item in tiny)])
+    # its own process group, as a terminal's foreground job; SIGINT as a terminal leaves it (a shell's background
+    # job, as CI may be, ignores it, and the ignoring would be inherited)
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # its own process group, as a terminal's foreground job
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
     deadline = time.monotonic() + 120
     while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
