@@ -37,7 +37,10 @@ class HopperEnv(gym.Env):
     [-150, 0] deg, foot +-45 deg), joint damping 1, armature 1 (as extra link inertia), frictions and
     MuJoCo's sign conventions follow `hopper.xml`. Physics: 2 ms steps x 4 per control step (8 ms, as
     Hopper-v5), 20 solver iterations, collision slop 2 mm, no self-collision, a 1 m thick static ground
-    box, and a new pymunk Space on every reset (so that a seed reproduces a rollout bit for bit).
+    box, and a new pymunk Space on every reset (so that a seed reproduces a rollout bit for bit). A copy
+    (`copy.deepcopy`, pickle) made mid-episode is not the same system: pymunk does not copy its contacts'
+    cached impulses, and the copy drifts from the original from its first step (by 2e-5 in the
+    observation after 100 random steps); one made right after `reset` steps as the original does.
     The torques gear * a are re-applied before every 2 ms step, because pymunk zeroes them.
 
     ## Action Space
@@ -195,6 +198,7 @@ class HopperEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
+            render.warn_no_render_mode(self)
             return None
         x = self._body.bodies["torso"].position.x
         canvas = render.Canvas(320, 240, center=(x, 1.0), scale=100.0, background=render.WHITE)

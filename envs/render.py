@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 
+import gymnasium as gym
 import numpy as np
 
 Color = tuple[int, int, int]
@@ -20,6 +21,13 @@ GREY: Color = (150, 150, 150)
 RED: Color = (204, 77, 77)
 GREEN: Color = (80, 160, 80)
 BROWN: Color = (204, 153, 102)
+
+
+def warn_no_render_mode(env: gym.Env) -> None:
+    """Gymnasium's warning for `render()` on an env made without a render mode (which then returns None)."""
+    env_id = env.spec.id if env.spec is not None else type(env).__name__
+    gym.logger.warn("You are calling render method without specifying any render mode. You can specify the render_mode "
+                    f'at initialization, e.g. gym.make("{env_id}", render_mode="rgb_array")')
 
 
 class Canvas:

@@ -146,7 +146,10 @@ class SparseMountainCarEnv(gym.Env):
     ## Episode End
     Never terminates (reaching the goal does not end the episode: the agent should get there and stay);
     truncated after 200 steps (`max_episode_steps` of `dove_envs/SparseMountainCar-v0`, the episode
-    length of MBBL's `gym_mountain`; the original has 999).
+    length of MBBL's `gym_mountain`; the original has 999). The right edge x = 0.6 clips the position and
+    not the velocity, as the original does, and the hill's slope there pushes right: a car that reaches
+    it stays there, in the goal, until it has pushed left at full force for 76 steps from v = 0.07 (the
+    original never shows this: it ends the episode at the goal).
 
     ## Arguments
     | Argument           | Default | Meaning                                       |
@@ -186,6 +189,7 @@ class SparseMountainCarEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
+            render.warn_no_render_mode(self)
             return None
         canvas = render.Canvas(320, 240, center=(-0.3, 0.55), scale=320 / 1.9)
         xs = np.linspace(MIN_POSITION, MAX_POSITION, 60)

@@ -187,6 +187,7 @@ class SparsePendulumEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
+            render.warn_no_render_mode(self)
             return None
         canvas = render.Canvas(240, 240, center=(0.0, 0.0), scale=240 / 2.6)
         for sign in (-1.0, 1.0):  # the goal region's edges

@@ -104,7 +104,9 @@ def test_render_returns_fresh_frames_of_the_current_state(env_id):
     assert not np.array_equal(env.render(), first)
     no_render = gym.make(env_id)
     no_render.reset(seed=0)
-    assert no_render.render() is None
+    with pytest.warns(UserWarning, match=f'without specifying any render mode.*gym.make\\("{env_id}", '
+                                         'render_mode="rgb_array"\\)'):
+        assert no_render.render() is None
 
 
 @pytest.mark.parametrize("env_id", IDS)

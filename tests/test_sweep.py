@@ -80,21 +80,29 @@ def _alive(pid: int) -> bool:
     return status.exists() and "\nState:\tZ" not in status.read_text()
 
 
+def _after_first_episode(script: str, tmp_path: Path, **popen) -> tuple[subprocess.Popen, list[int]]:
+    """A tiny run of 500 episodes into tmp_path/dove-seed0, as a sweep ("sweep") or the run script ("run"), started
+    with these Popen arguments; once its first episode is recorded, the process and its sweep's workers."""
+    tiny = [f"{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
+    cmd = ([sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
+            "--workers", "1", "--out", str(tmp_path), "--episodes", "500", "--set", *tiny] if script == "sweep"
+           else [sys.executable, "examples/sparse_pendulum.py", "--out", str(tmp_path / "dove-seed0"), "--episodes",
+                 "500", *(f"--{item}" for item in tiny)])
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, **popen)
+    metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
+    deadline = time.monotonic() + 120
+    while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
+        assert time.monotonic() < deadline and proc.poll() is None, f"the {script} never got going"
+        time.sleep(0.2)
+    return proc, [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+
+
 def test_workers_of_a_killed_sweep_stop(tmp_path):
     """A sweep stopped by SIGTERM (not Ctrl-C, which reaches the whole process group) takes its
     workers with it, instead of leaving them running and writing into the run directories."""
     if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
         pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
-    tiny = [f"{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
-    cmd = [sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
-           "--episodes", "500", "--workers", "1", "--out", str(tmp_path), "--set", *tiny]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
-    deadline = time.monotonic() + 120
-    while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
-        assert time.monotonic() < deadline and proc.poll() is None, "the sweep never got going"
-        time.sleep(0.2)
-    workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    proc, workers = _after_first_episode("sweep", tmp_path, stderr=subprocess.DEVNULL)
     assert workers, "no worker process found"
     proc.terminate()
     proc.wait(timeout=30)
@@ -115,21 +123,10 @@ def test_ctrl_c_twice_stops_a_sweep_or_a_run_at_once_with_a_message_not_a_traceb
     hang the sweep in its pool's shutdown, with its worker still running."""
     if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
         pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
-    tiny = [f"{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
-    cmd = ([sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
-            "--workers", "1", "--out", str(tmp_path), "--episodes", "500", "--set", *tiny] if script == "sweep"
-           else [sys.executable, "examples/sparse_pendulum.py", "--out", str(tmp_path / "dove-seed0"), "--episodes",
-                 "500", *(f"--{item}" for item in tiny)])
     # its own process group, as a terminal's foreground job; SIGINT as a terminal leaves it (a shell's background
     # job, as CI may be, ignores it, and the ignoring would be inherited)
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
-    deadline = time.monotonic() + 120
-    while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
-        assert time.monotonic() < deadline and proc.poll() is None, "it never got going"
-        time.sleep(0.2)
-    workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    proc, workers = _after_first_episode(script, tmp_path, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert (script == "sweep") == bool(workers)
     try:
         for _ in range(2):
