@@ -144,6 +144,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             _, expected = _load_expected(args.case)
             theirs = load_npz(args.theirs)
+            if any(key.startswith(EXPECTED_PREFIX) for key in theirs):
+                raise ValueError(f"{args.theirs} holds {EXPECTED_PREFIX}* keys: an exported case, not an "
+                                 "implementation's outputs; expected a file of the output keys (eta, mu, ...)")
         except (OSError, ValueError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2

@@ -312,7 +312,9 @@ def run_parts(args: argparse.Namespace, results: dict, torch_proc: TorchProcess 
     names = args.sizes or list(sizes)
     unknown = [s for s in names if s not in sizes]
     if unknown:
-        raise SystemExit(f"unknown sizes {unknown}; expected some of {list(sizes)}")
+        print(f"benchmark.py: error: --sizes: unknown {' '.join(unknown)}; expected some of {' '.join(sizes)}",
+              file=sys.stderr)
+        raise SystemExit(2)  # a usage error, as argparse's (the sizes are known only after numpy is imported)
     peak = None
     if "peak" in args.parts:
         results["peak"] = run_peak(args, torch_proc)

@@ -277,3 +277,10 @@ def check_bit_identical(hidden, members, shape, width):
     assert all(np.array_equal(mlp.param_backward(params, cache, dy)[k], grads_ref[k]) for k in grads)
     assert np.array_equal(mlp.input_backward(params, cache, dy), dx_ref)
     assert np.array_equal(x, x_before) and np.array_equal(dy, dy_before)  # inputs are not modified
+
+
+def test_an_unknown_size_is_a_usage_error_naming_it():
+    done = subprocess.run([sys.executable, str(EXAMPLES / "benchmark.py"), "--smoke", "--no-torch", "--parts", "step",
+                           "--sizes", "tiny", "tny"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stdout == ""
+    assert "benchmark.py: error: --sizes: unknown tny; expected some of tiny" in done.stderr  # --smoke's sizes

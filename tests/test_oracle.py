@@ -578,6 +578,9 @@ def test_cli_export_check_verify(tmp_path, capsys):
     assert oracle.main(["check", str(case_path), str(theirs)]) == 1
     printed = capsys.readouterr().out
     assert "sigma" in printed and "max rel err" in printed and "missing keys (1): dJ/s0" in printed
+    assert oracle.main(["check", str(case_path), str(case_path)]) == 2  # the case given as the outputs
+    err = capsys.readouterr().err
+    assert "case.npz holds expected/* keys: an exported case, not an implementation's outputs" in err
 
     assert oracle.main(["verify", str(case_path)]) == 0
     assert oracle.main(["keys"]) == 0
