@@ -21,7 +21,8 @@ scripts' `--resume` refuses them).
 Prints one `key=value` line per episode: its goal steps, the first push (as `examples/car_schedules.py`
 counts it) and the record's J, sigma and explained_variance; a run that diverges ends with a `stopped: ...` line
 and exit status 1. The run directory is only read; `--out DIR` saves the continued agent's checkpoint there,
-with the run's records and the new episodes' in its metrics.jsonl (for `car_schedules.py --value DIR`).
+with the run's records and the new episodes' in its metrics.jsonl (for `car_schedules.py --value DIR`); it refuses
+a DIR that holds either file already.
 """
 
 from __future__ import annotations
@@ -132,6 +133,10 @@ def main(argv: list[str] | None = None) -> None:
         agent.config = dataclasses.replace(agent.config, **overrides)
         if args.out is not None:
             make_dir(args.out)
+            earlier = [name for name in ("checkpoint.npz", "metrics.jsonl") if (args.out / name).exists()]
+            if earlier:  # an earlier continuation's, which this one would replace without a word
+                raise ValueError(f"--out {args.out} already holds {' and '.join(earlier)}; expected a directory "
+                                 "without them: give another, or remove them")
     except ValueError as err:
         parser.error(str(err))
     if not args.learned:

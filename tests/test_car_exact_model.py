@@ -106,6 +106,12 @@ def test_the_script_continues_a_run_on_exact_particles_and_leaves_the_run_alone(
     assert (out / "checkpoint.npz").read_bytes() == before
     agent, steps = load_example("car_schedules").load_car_run(tmp_path / "continued")  # as car_schedules --value
     assert agent.episode == 5 and len(steps) == 5 and records(tmp_path / "continued")[:3] == records(out)
+    saved = (tmp_path / "continued" / "checkpoint.npz").read_bytes()
+    with pytest.raises(SystemExit):
+        exact().main([str(out), "--episodes", "1", "--out", str(tmp_path / "continued")])
+    assert "continued already holds checkpoint.npz and metrics.jsonl; expected a directory without them" in (
+        capsys.readouterr().err)
+    assert (tmp_path / "continued" / "checkpoint.npz").read_bytes() == saved
 
 
 def test_learned_continues_as_plain_dove_bit_for_bit(car_run, tmp_path, capsys):
