@@ -19,14 +19,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import multiprocessing
 import os
-import signal
 import sys
-import threading
-import time
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from dove_ref.agent import record_keys
@@ -44,49 +39,12 @@ from dove_ref.run_files import (
     sweep_run_dir,
     write_json,
 )
-from dove_ref.runs import VARIANTS, check_variants, keep_freed_memory, outcome, run, variant_config
+from dove_ref.runs import VARIANTS, check_variants, outcome
 from dove_ref.tasks import TASKS, Task, get_task
-
-THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+from dove_ref.workers import require_ray, run_config, run_local, run_on_ray
 
 NOT_SET = {"seed": "--seeds", "K": "--episodes"}
 """Config fields that --set may not change, and the flag that sets each."""
-
-
-def run_config(task_name: str, variant: str, seed: int, overrides: dict) -> Config:
-    """The Config of one run of a sweep: runs.variant_config with the overrides and the seed."""
-    return variant_config(get_task(task_name), variant, {**overrides, "seed": seed})
-
-
-def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) -> dict:
-    """One run of a sweep (a top-level function, so processes and Ray can call it): resumed from its
-    checkpoint if it has one, else started afresh, over what an unfinished first episode left (`plan`
-    has checked the directory)."""
-    resume = (Path(out) / "checkpoint.npz").exists()
-    return run(get_task(task_name), run_config(task_name, variant, seed, overrides), Path(out), variant=variant,
-               resume=resume, overwrite=not resume, quiet=True)
-
-
-def _init_worker(parent: int) -> None:
-    """Initializer of a local sweep's workers: keep freed memory (runs.keep_freed_memory) and exit with
-    the sweep (_stop_with), which also takes them with it on Ctrl-C: they ignore its SIGINT, which would print
-    a traceback per worker."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    keep_freed_memory()
-    _stop_with(parent)
-
-
-def _stop_with(parent: int) -> None:
-    """Exit when the sweep process that started this worker is gone. Without it,
-    a sweep stopped by a signal (kill, a scheduler's timeout) leaves its workers running, still writing
-    their run directories. Exiting mid-episode loses only that episode: checkpoints are written atomically."""
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
 
 
 run_dir = sweep_run_dir  # OUT/<variant>-seed<seed>
@@ -166,37 +124,15 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
     todo = [(v, s, d) for v, s, d, status in jobs if status != "skip"]
     args = [(task_name, v, s, overrides, str(d)) for v, s, d in todo]
     if ray_address is not None:
-        _run_on_ray(args, ray_address)
+        run_on_ray(args, ray_address)
     elif todo:
-        workers = workers or os.cpu_count() or 1
-        # one BLAS thread per process when processes share the cores (set before the workers import numpy)
-        for name in THREAD_VARS:
-            os.environ.setdefault(name, "1")
-        # spawned, not forked: a forked worker keeps the parent's BLAS threads, whatever the variables say
-        context = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
-                                   initializer=_init_worker, initargs=(os.getpid(),))
-        try:
-            task = get_task(task_name)
-            for (v, s, _), summary in zip(todo, pool.map(run_one, *zip(*args))):
-                stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
-                print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)
-        except BaseException:  # Ctrl-C: waiting here for the workers' episodes would hang on a second Ctrl-C;
-            pool.shutdown(wait=False, cancel_futures=True)  # main() exits at once, and they with it (_stop_with)
-            raise
-        pool.shutdown()
+        task = get_task(task_name)
+        for (v, s, _), summary in zip(todo, run_local(args, workers or os.cpu_count() or 1)):
+            stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
+            print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)
     summaries = [read_summary(d) for _, _, d, _ in jobs]
     write_json(out / "summary.json", summaries)
     return summaries
-
-
-def require_ray():
-    """The ray module, or ImportError saying how to install it."""
-    try:
-        import ray
-    except ImportError as err:
-        raise ImportError('--ray needs ray: pip install -e ".[ray]"') from err
-    return ray
 
 
 def default_metrics(task: Task) -> list[str]:
@@ -212,14 +148,6 @@ def check_metrics(task_name: str, metrics: list[str]) -> None:
     if unknown:
         raise ValueError(f"--metric {' '.join(unknown)}: not a key of {task_name}'s records; expected one of "
                          f"{', '.join(keys)}")
-
-
-def _run_on_ray(args: list[tuple], address: str) -> None:
-    ray = require_ray()
-    ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
-             runtime_env={"env_vars": {name: os.environ.get(name, "1") for name in THREAD_VARS}})  # as a local sweep
-    remote = ray.remote(num_cpus=1)(run_one)
-    ray.get([remote.remote(*a) for a in args])
 
 
 def parse_overrides(task: Task, items: list[str], not_set: Mapping[str, str] = NOT_SET) -> dict:

@@ -73,7 +73,7 @@ THREAD_TIMEOUT = "14"
 """OPENBLAS_THREAD_TIMEOUT with --elementwise-threads > 1: 2^14 cycles (a few microseconds) of spinning
 after a product, against OpenBLAS's default of 2^28; 12 and 16 measured as well (README, Benchmark)."""
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-"""What --threads sets: `dove_ref.sweep.THREAD_VARS` (the tests check that they agree), not imported from there
+"""What --threads sets: `dove_ref.workers.THREAD_VARS` (the tests check that they agree), not imported from there
 because importing dove_ref imports NumPy, and BLAS reads these only when NumPy is imported."""
 
 

@@ -17,7 +17,7 @@ import pytest
 
 from dove_ref import blocks, mlp
 from dove_ref.normalizer import normalize_backward
-from dove_ref.sweep import THREAD_VARS
+from dove_ref.workers import THREAD_VARS
 from tests.builders import EXAMPLES, elementwise_threads, load_example, reference_forward
 
 TIMING_KEYS = {"size", "median_s", "min_s", "max_s", "spread", "times_s"}

@@ -1,0 +1,97 @@
+"""Where a sweep's runs execute: processes on this machine's cores, or a Ray cluster (`sweep.sweep`).
+
+Each run is `run_one`, an ordinary `runs.run` of one (variant, seed) in its own process, so its numbers are
+those of the same run started alone with the same BLAS thread count. A local sweep's workers exit with the
+sweep that started them, whether it ends, is killed or is stopped with Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from dove_ref.config import Config
+from dove_ref.runs import keep_freed_memory, run, variant_config
+from dove_ref.tasks import get_task
+
+THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""The BLAS thread counts a sweep sets to 1 for its workers, unless the environment sets them."""
+
+
+def run_config(task_name: str, variant: str, seed: int, overrides: dict) -> Config:
+    """The Config of one run of a sweep: runs.variant_config with the overrides and the seed."""
+    return variant_config(get_task(task_name), variant, {**overrides, "seed": seed})
+
+
+def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) -> dict:
+    """One run of a sweep (a top-level function, so processes and Ray can call it): resumed from its
+    checkpoint if it has one, else started afresh, over what an unfinished first episode left (`plan`
+    has checked the directory)."""
+    resume = (Path(out) / "checkpoint.npz").exists()
+    return run(get_task(task_name), run_config(task_name, variant, seed, overrides), Path(out), variant=variant,
+               resume=resume, overwrite=not resume, quiet=True)
+
+
+def _init_worker(parent: int) -> None:
+    """Initializer of a local sweep's workers: keep freed memory (runs.keep_freed_memory) and exit with
+    the sweep (_stop_with), which also takes them with it on Ctrl-C: they ignore its SIGINT, which would print
+    a traceback per worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    keep_freed_memory()
+    _stop_with(parent)
+
+
+def _stop_with(parent: int) -> None:
+    """Exit when the sweep process that started this worker is gone. Without it,
+    a sweep stopped by a signal (kill, a scheduler's timeout) leaves its workers running, still writing
+    their run directories. Exiting mid-episode loses only that episode: checkpoints are written atomically."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def run_local(args: list[tuple], workers: int) -> Iterator[dict]:
+    """The summaries of run_one(*a) for each a in args, in order, from `workers` spawned processes on this
+    machine, one BLAS thread each unless the environment sets THREAD_VARS."""
+    # one BLAS thread per process when processes share the cores (set before the workers import numpy)
+    for name in THREAD_VARS:
+        os.environ.setdefault(name, "1")
+    # spawned, not forked: a forked worker keeps the parent's BLAS threads, whatever the variables say
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
+                               initializer=_init_worker, initargs=(os.getpid(),))
+    try:
+        yield from pool.map(run_one, *zip(*args))
+    except BaseException:  # Ctrl-C: waiting here for the workers' episodes would hang on a second Ctrl-C;
+        pool.shutdown(wait=False, cancel_futures=True)  # the sweep exits at once, and they with it (_stop_with)
+        raise
+    pool.shutdown()
+
+
+def require_ray():
+    """The ray module, or ImportError saying how to install it."""
+    try:
+        import ray
+    except ImportError as err:
+        raise ImportError('--ray needs ray: pip install -e ".[ray]"') from err
+    return ray
+
+
+def run_on_ray(args: list[tuple], address: str) -> None:
+    """run_one(*a) for each a in args as Ray tasks of one CPU each, on the cluster at `address` ("local": a
+    local Ray instance), with a local sweep's BLAS thread counts."""
+    ray = require_ray()
+    ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
+             runtime_env={"env_vars": {name: os.environ.get(name, "1") for name in THREAD_VARS}})  # as a local sweep
+    remote = ray.remote(num_cpus=1)(run_one)
+    ray.get([remote.remote(*a) for a in args])
