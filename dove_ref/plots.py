@@ -141,15 +141,26 @@ def plot_run(run_dir: Path) -> list[Path]:
         written.append(_map_panels(final, keys, f"({panel}) {name} after episode {last}\n{run}",
                                    run_dir / f"fig1_{name}.png", titles))
     first = first_reward_episode(records)
-    if first is not None and (run_dir / "maps" / f"ep{first:03d}.npz").exists():
-        before, after = (load_npz(run_dir / "maps" / f"ep{ep:03d}.npz") for ep in (first - 1, first))
+    pair = [run_dir / "maps" / f"ep{ep:03d}.npz" for ep in (first - 1, first)] if first is not None else []
+    if pair and all(path.exists() for path in pair):
+        before, after = (load_npz(path) for path in pair)
         keys = ["value", "return_std"]
-        limits = {k: (min(before[k].min(), after[k].min()), max(before[k].max(), after[k].max())) for k in keys}
+        limits = _shared_limits([before, after], keys)
         for label, maps in (("before", before), ("after", after)):
             title = (f"({'D' if label == 'before' else 'E'}) {label} episode {first}, the first with reward\n"
                      f"{run}; D and E share their colour scales")
             written.append(_map_panels(maps, keys, title, run_dir / f"fig1_{label}_first_reward.png", titles, limits))
     return written
+
+
+def _shared_limits(maps: list[dict[str, np.ndarray]], keys: list[str]) -> dict[str, tuple[float, float]]:
+    """Per key, the lowest and highest finite value over all the maps (a key with none is left out)."""
+    limits = {}
+    for key in keys:
+        values = np.concatenate([m[key][np.isfinite(m[key])] for m in maps])
+        if values.size:
+            limits[key] = (float(values.min()), float(values.max()))
+    return limits
 
 
 def _integer_episodes(ax) -> None:

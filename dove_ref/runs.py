@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -269,8 +270,11 @@ def main(task: Task, argv: list[str] | None = None) -> dict:
         summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume,
                       overwrite=args.overwrite, quiet=args.quiet)
     except KeyboardInterrupt:  # Ctrl-C: the traceback would only say where in the episode it came
-        print(f"\n# interrupted: {out} keeps the episodes the run finished; the same command with --resume "
-              "continues it", file=sys.stderr, flush=True)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # exiting: a second Ctrl-C would only add a traceback
+        message = (f": {out} keeps the episodes the run finished; the same command with --resume continues it"
+                   if (out / "checkpoint.npz").exists() else
+                   f" before the run saved a checkpoint: the same command with --overwrite starts it in {out} again")
+        print(f"\n# interrupted{message}", file=sys.stderr, flush=True)
         raise SystemExit(130) from None
     if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
         raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
+import signal
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -31,7 +33,6 @@ from dove_ref.flags import Once, parse_field, positive_int, seed_int
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import (
     config_differences,
-    is_sweep_dir,
     make_dir,
     read_config,
     read_summary,
@@ -79,6 +80,13 @@ def _status(task_name: str, cfg: Config, directory: Path) -> str:
     return "resume" if checkpoint.exists() else "run"
 
 
+def _holds_run_summary(directory: Path) -> bool:
+    try:
+        return isinstance(json.loads((directory / "summary.json").read_text()), dict)
+    except (OSError, ValueError):  # none, or not JSON: neither a run's nor a sweep's
+        return False
+
+
 def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
          overrides: dict | None = None) -> list[tuple[str, int, Path, str]]:
     """(variant, seed, directory, 'run' | 'resume' | 'skip') per run of the sweep, in (variant, seed)
@@ -90,8 +98,10 @@ def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
     check_variants(variants, overrides or {})
     _check_unique("variants", variants)
     _check_unique("seeds", seeds)
-    own = {"summary.json"} if is_sweep_dir(out) else set()  # the sweep's own list of its runs
-    found = sorted({p.relative_to(out).parts[0] for p in run_files(Path(out))} - own)
+    found = {p.relative_to(out).parts[0] for p in run_files(Path(out))} - {"summary.json"}
+    if _holds_run_summary(Path(out)):  # not a sweep's own list of its runs
+        found.add("summary.json")
+    found = sorted(found)
     if found:  # the sweep would write its summary.json over the run's
         raise ValueError(f"{out} holds a run ({', '.join(found)}), not a sweep's runs; give the sweep another --out")
     jobs, problems = [], []
@@ -127,7 +137,8 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
         run_on_ray(args, ray_address)
     elif todo:
         task = get_task(task_name)
-        for (v, s, _), summary in zip(todo, run_local(args, workers or os.cpu_count() or 1)):
+        for i, summary in run_local(args, workers or os.cpu_count() or 1):
+            v, s, _ = todo[i]
             stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
             print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)
     summaries = [read_summary(d) for _, _, d, _ in jobs]
@@ -230,11 +241,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     try:
         summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
                           ray_address=args.ray)
-    except KeyboardInterrupt:  # Ctrl-C
+    except KeyboardInterrupt:  # Ctrl-C; the workers are terminated (workers.run_local)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # exiting: a second Ctrl-C would only add a traceback
         print("\n# interrupted: each run keeps the episodes it finished; the same command again resumes them",
               file=sys.stderr, flush=True)
-        sys.stdout.flush()
-        os._exit(130)  # not sys.exit, whose pool handler would wait for the workers' episodes; they exit with us
+        raise SystemExit(130) from None
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
             print(table(out, summaries, metric, goal=task.goal), flush=True)

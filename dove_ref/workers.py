@@ -1,19 +1,21 @@
 """Where a sweep's runs execute: processes on this machine's cores, or a Ray cluster (`sweep.sweep`).
 
 Each run is `run_one`, an ordinary `runs.run` of one (variant, seed) in its own process, so its numbers are
-those of the same run started alone with the same BLAS thread count. A local sweep's workers exit with the
-sweep that started them, whether it ends, is killed or is stopped with Ctrl-C.
+those of the same run started alone with the same BLAS thread count. A local sweep's workers end with the
+sweep that started them: when it is done, when a run fails or Ctrl-C stops it (they are terminated; each
+run keeps the episodes it finished, checkpoints being written atomically), and when it is killed (they exit).
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
 import threading
 import time
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from dove_ref.config import Config
@@ -39,9 +41,9 @@ def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) 
 
 
 def _init_worker(parent: int) -> None:
-    """Initializer of a local sweep's workers: keep freed memory (runs.keep_freed_memory) and exit with
-    the sweep (_stop_with), which also takes them with it on Ctrl-C: they ignore its SIGINT, which would print
-    a traceback per worker."""
+    """Initializer of a local sweep's workers: keep freed memory (runs.keep_freed_memory), ignore SIGINT
+    (a Ctrl-C reaches the whole process group; the sweep terminates them) and exit with the sweep if it is
+    killed (_stop_with)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     keep_freed_memory()
     _stop_with(parent)
@@ -60,9 +62,10 @@ def _stop_with(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def run_local(args: list[tuple], workers: int) -> Iterator[dict]:
-    """The summaries of run_one(*a) for each a in args, in order, from `workers` spawned processes on this
-    machine, one BLAS thread each unless the environment sets THREAD_VARS."""
+def run_local(args: list[tuple], workers: int) -> Iterator[tuple[int, dict]]:
+    """(i, summary of run_one(*args[i])) as each run ends, from `workers` spawned processes on this machine,
+    one BLAS thread each unless the environment sets THREAD_VARS. An exception in a run, raised as soon as that
+    run fails, or a KeyboardInterrupt terminates the workers."""
     # one BLAS thread per process when processes share the cores (set before the workers import numpy)
     for name in THREAD_VARS:
         os.environ.setdefault(name, "1")
@@ -70,12 +73,40 @@ def run_local(args: list[tuple], workers: int) -> Iterator[dict]:
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=context,
                                initializer=_init_worker, initargs=(os.getpid(),))
+    # Ctrl-C is the sweep's to handle: the workers start with SIGINT ignored (inherited), so that one pressed
+    # while they import raises no traceback in each
+    with _sigint_ignored():
+        futures = {pool.submit(run_one, *a): i for i, a in enumerate(args)}  # which starts the workers
     try:
-        yield from pool.map(run_one, *zip(*args))
-    except BaseException:  # Ctrl-C: waiting here for the workers' episodes would hang on a second Ctrl-C;
-        pool.shutdown(wait=False, cancel_futures=True)  # the sweep exits at once, and they with it (_stop_with)
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    except BaseException:  # a failed run, Ctrl-C, or the consumer's GeneratorExit: waiting would let the
+        with _sigint_ignored():  # other runs go on to their last episode; a second Ctrl-C must not cut this short
+            _terminate(pool)
         raise
     pool.shutdown()
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored inside the block, where this thread can set it (the main thread's only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    if hasattr(pool, "terminate_workers"):  # Python >= 3.14
+        pool.terminate_workers()
+        return
+    for process in list(pool._processes.values()):  # what terminate_workers does, before it existed
+        process.terminate()
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def require_ray():

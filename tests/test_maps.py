@@ -48,3 +48,11 @@ def test_the_plane_maps_hold_the_action_bounds_for_the_policy_maps_scale(agent):
     low, high = agent.action_space.low[0], agent.action_space.high[0]
     assert (maps["action_low"], maps["action_high"]) == (low, high) and low < high
     assert maps["action_low"].dtype == maps["action_high"].dtype == np.float64
+
+
+def test_compared_maps_share_the_range_of_their_finite_values():
+    from dove_ref.plots import _shared_limits
+
+    before = {"value": np.array([[1.0, np.nan], [3.0, -np.inf]]), "sigma": np.full((2, 2), np.nan)}
+    after = {"value": np.array([[0.5, 2.0], [np.inf, 2.5]]), "sigma": np.full((2, 2), np.nan)}
+    assert _shared_limits([before, after], ["value", "sigma"]) == {"value": (0.5, 3.0)}  # sigma: none finite

@@ -5,6 +5,7 @@ import dataclasses
 import json
 import platform
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -713,3 +714,28 @@ def test_hopper_example_picks_the_reward_by_flag(tmp_path):
     bad = subprocess.run([sys.executable, str(ROOT / "examples" / "hopper.py"), "--reward", "mujoco"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "invalid choice: 'mujoco'" in bad.stderr
+
+
+def test_ctrl_c_says_how_to_go_on_resume_after_a_finished_episode_else_overwrite(tmp_path, monkeypatch, capsys):
+    import dove_ref.runs as runs_module
+
+    def interrupted(*_, **__):
+        raise KeyboardInterrupt
+
+    handler = signal.getsignal(signal.SIGINT)  # main ignores SIGINT while it exits: give it back to pytest
+    try:
+        for finished in (0, 1):
+            out = tmp_path / f"finished{finished}"
+            if finished:
+                main(tiny_task(), tiny_argv(out))
+            monkeypatch.setattr(runs_module, "run", interrupted)
+            with pytest.raises(SystemExit) as stop:
+                main(tiny_task(), [*tiny_argv(out, episodes=2), *(["--resume"] if finished else [])])
+            monkeypatch.undo()
+            assert stop.value.code == 130
+            err = capsys.readouterr().err.strip()
+            assert err == (f"# interrupted: {out} keeps the episodes the run finished; the same command with --resume "
+                           "continues it" if finished else "# interrupted before the run saved a checkpoint: the same "
+                           f"command with --overwrite starts it in {out} again")
+    finally:
+        signal.signal(signal.SIGINT, handler)

@@ -81,13 +81,17 @@ def _alive(pid: int) -> bool:
 
 
 def _after_first_episode(script: str, tmp_path: Path, **popen) -> tuple[subprocess.Popen, list[int]]:
-    """A tiny run of 500 episodes into tmp_path/dove-seed0, as a sweep ("sweep") or the run script ("run"), started
-    with these Popen arguments; once its first episode is recorded, the process and its sweep's workers."""
+    """A tiny run of 500 episodes into tmp_path/dove-seed0, as a sweep ("sweep"), `sweep.sweep` called from Python
+    ("api") or the run script ("run"), started with these Popen arguments; once its first episode is recorded, the
+    process and its sweep's workers."""
     tiny = [f"{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
-    cmd = ([sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
-            "--workers", "1", "--out", str(tmp_path), "--episodes", "500", "--set", *tiny] if script == "sweep"
-           else [sys.executable, "examples/sparse_pendulum.py", "--out", str(tmp_path / "dove-seed0"), "--episodes",
-                 "500", *(f"--{item}" for item in tiny)])
+    api = (f"from dove_ref.sweep import sweep; sweep('sparse_pendulum', ['dove'], [0], {str(tmp_path)!r}, "
+           f"overrides={{'K': 500, **{TINY!r}}}, workers=1)")
+    cmd = {"sweep": [sys.executable, "-m", "dove_ref.sweep", "sparse_pendulum", "--variants", "dove", "--seeds", "0",
+                     "--workers", "1", "--out", str(tmp_path), "--episodes", "500", "--set", *tiny],
+           "api": [sys.executable, "-c", api],
+           "run": [sys.executable, "examples/sparse_pendulum.py", "--out", str(tmp_path / "dove-seed0"), "--episodes",
+                   "500", *(f"--{item}" for item in tiny)]}[script]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, **popen)
     metrics = tmp_path / "dove-seed0" / "metrics.jsonl"
     deadline = time.monotonic() + 120
@@ -131,9 +135,10 @@ def test_ctrl_c_twice_stops_a_sweep_or_a_run_at_once_with_a_message_not_a_traceb
     try:
         for _ in range(2):
             os.killpg(proc.pid, signal.SIGINT)
-            time.sleep(0.3)
+            time.sleep(0.02)
         _, err = proc.communicate(timeout=30)
-        assert proc.returncode == 130 and "# interrupted: " in err and "Traceback" not in err, err
+        lines = [line for line in err.splitlines() if line.strip()]  # no traceback, no resource warning
+        assert proc.returncode == 130 and len(lines) == 1 and lines[0].startswith("# interrupted"), err
         deadline = time.monotonic() + 15
         while any(_alive(w) for w in workers) and time.monotonic() < deadline:
             time.sleep(0.2)
@@ -142,6 +147,44 @@ def test_ctrl_c_twice_stops_a_sweep_or_a_run_at_once_with_a_message_not_a_traceb
         for pid in [proc.pid, *workers]:
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+def test_ctrl_c_on_a_sweep_called_from_python_terminates_its_workers(tmp_path):
+    """Outside the command line (a notebook, a script), the KeyboardInterrupt is the caller's: the workers must not
+    go on to their last episode while the interpreter waits for them at exit."""
+    if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
+        pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
+    proc, workers = _after_first_episode("api", tmp_path, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert workers
+    try:
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode != 0 and "KeyboardInterrupt" in err
+        deadline = time.monotonic() + 15
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "the sweep's worker outlived it"
+        assert len(records(tmp_path / "dove-seed0")) < 500
+    finally:
+        for pid in [proc.pid, *workers]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def test_a_failed_run_terminates_the_other_workers_of_a_local_sweep(tmp_path):
+    from dove_ref.workers import run_local
+
+    overrides = {"K": 500, **TINY}
+    args = [("sparse_pendulum", "dove", 0, overrides, str(tmp_path / "dove-seed0")),
+            ("sparse_pendulum", "dove", 1, {**overrides, "gamma": 2.0}, str(tmp_path / "dove-seed1"))]  # fails
+    started = time.monotonic()
+    with pytest.raises(ValueError, match=r"Config\.gamma"):
+        list(run_local(args, workers=2))
+    workers = [c for c in _children(os.getpid()) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    assert not any(_alive(w) for w in workers) and time.monotonic() - started < 60
+    metrics = tmp_path / "dove-seed0" / "metrics.jsonl"  # the first run, stopped in or before its first episodes
+    assert not metrics.exists() or len(records(tmp_path / "dove-seed0")) < 500
 
 
 def test_sweep_set_values_are_read_as_the_run_scripts_flags_and_checked_before_any_run(capsys, tmp_path):
@@ -455,3 +498,5 @@ def test_a_sweep_refuses_an_out_that_holds_a_run_and_a_run_refuses_a_sweeps_dire
             run(TASKS["sparse_pendulum"], cfg, sweep_dir, variant="dve", quiet=True, resume=resume,
                 overwrite=overwrite)
     assert isinstance(json.loads((sweep_dir / "summary.json").read_text()), list)
+    (sweep_dir / "summary.json").write_text("[{")  # damaged, neither a run's nor a sweep's: written over
+    assert plan("sparse_pendulum", ["dve"], [0], sweep_dir, overrides)[0][3] == "skip"
