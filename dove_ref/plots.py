@@ -106,7 +106,7 @@ def plot_learning(records: list[dict], path: Path, title: str, goal: bool = True
     axes[0, 0].set(xlabel="episode", ylabel="return", title="episodic return")
     if second is not None:
         axes[0, 1].plot(episodes, [r[second] for r in records], marker="o", color="tab:green")
-        labels = (("steps in goal region", "goal steps") if second == "goal_steps"
+        labels = ((METRIC_LABELS["goal_steps"], "goal steps") if second == "goal_steps"
                   else (second, f"{second.removeprefix('mean_')}, episode mean"))
         axes[0, 1].set(xlabel="episode", ylabel=labels[0], title=labels[1])
     for ax in axes[0]:

@@ -26,6 +26,7 @@ import numpy as np
 from dove_ref.checks import as_f64, check_int, check_number, check_rows
 from dove_ref.ensemble import ModelStepCache, model_predict, model_step, model_step_input_backward
 from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, predict, trainable_keys
+from dove_ref.value import check_one_output
 
 
 class Rollout(NamedTuple):
@@ -165,8 +166,7 @@ def _check_networks(model: Params, value: Params) -> None:
     if model["W0"].ndim != 3:
         raise ValueError(f"rollout model: expected M stacked particles, weights (M, d_in, d_out) (init_mlp(..., "
                          f"members=M)), got W0 of shape {model['W0'].shape}")
-    if value["out_mean"].shape != (1,):
-        raise ValueError(f"rollout value: expected V with one output, got {value['out_mean'].shape[0]}")
+    check_one_output(value, "rollout value")
 
 
 def _check_box(state_box: StateBox, n: int) -> StateBox:

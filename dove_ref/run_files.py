@@ -25,6 +25,11 @@ FIGURES = ("learning_curve.png", "fig1_*.png")
 """The figures plots.plot_run writes into a run directory (glob patterns)."""
 
 
+def write_records(path: Path, records: list[dict]) -> None:
+    """A metrics.jsonl of these episode records, one JSON object per line (`read_records` reads it)."""
+    Path(path).write_text("".join(json.dumps(r) + "\n" for r in records))
+
+
 def write_json(path: Path, data: object) -> None:
     """Strict JSON (no NaN or Infinity), written atomically: a run stopped mid-write keeps the old file."""
     tmp = path.with_name(path.name + ".tmp")
@@ -140,15 +145,20 @@ def run_files(run_dir: Path) -> list[Path]:
     return found + [p for pattern in FIGURES for p in sorted(run_dir.glob(pattern))]
 
 
-def is_sweep_dir(directory: Path) -> bool:
-    """Whether directory/summary.json is a sweep's list of run summaries (a run's is one object, and a run
-    writes its config.json first: with one, the list is a run's damaged summary)."""
-    path = Path(directory) / "summary.json"
+def summary_kind(directory: Path) -> str | None:
+    """What directory/summary.json holds: "run" (one object), "sweep" (a list of run summaries), or None (no
+    such file, or not JSON)."""
     try:
-        listed = path.is_file() and isinstance(json.loads(path.read_text()), list)
+        data = json.loads((Path(directory) / "summary.json").read_text())
     except (OSError, ValueError):
-        return False
-    return listed and not (Path(directory) / "config.json").exists()
+        return None
+    return "run" if isinstance(data, dict) else "sweep" if isinstance(data, list) else None
+
+
+def is_sweep_dir(directory: Path) -> bool:
+    """Whether directory is a sweep's: its summary.json is a list (a run writes its config.json first: with
+    one, the list is a run's damaged summary)."""
+    return summary_kind(directory) == "sweep" and not (Path(directory) / "config.json").exists()
 
 
 def clear_run(run_dir: Path) -> None:

@@ -41,6 +41,7 @@ from dove_ref.run_files import (
     read_summary,
     run_metric,
     write_json,
+    write_records,
 )
 from dove_ref.tasks import Task
 
@@ -182,7 +183,7 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
         clear_run(out)  # empty unless `overwrite` (check_run_dir)
         agent = DOVE(env.observation_space, env.action_space, cfg, project_states=task.project_states)
     write_json(out / "config.json", cfg.to_dict())
-    metrics_path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    write_records(metrics_path, records)
     if task.plane is not None and not (out / "maps" / "ep000.npz").exists():
         (out / "maps").mkdir(exist_ok=True)
         np.savez(out / "maps" / "ep000.npz", **plane_maps(agent, task.plane))  # before any training

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import signal
 import sys
@@ -37,6 +36,7 @@ from dove_ref.run_files import (
     read_config,
     read_summary,
     run_files,
+    summary_kind,
     sweep_run_dir,
     write_json,
 )
@@ -80,13 +80,6 @@ def _status(task_name: str, cfg: Config, directory: Path) -> str:
     return "resume" if checkpoint.exists() else "run"
 
 
-def _holds_run_summary(directory: Path) -> bool:
-    try:
-        return isinstance(json.loads((directory / "summary.json").read_text()), dict)
-    except (OSError, ValueError):  # none, or not JSON: neither a run's nor a sweep's
-        return False
-
-
 def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
          overrides: dict | None = None) -> list[tuple[str, int, Path, str]]:
     """(variant, seed, directory, 'run' | 'resume' | 'skip') per run of the sweep, in (variant, seed)
@@ -99,7 +92,7 @@ def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
     _check_unique("variants", variants)
     _check_unique("seeds", seeds)
     found = {p.relative_to(out).parts[0] for p in run_files(Path(out))} - {"summary.json"}
-    if _holds_run_summary(Path(out)):  # not a sweep's own list of its runs
+    if summary_kind(out) == "run":  # not a sweep's own list of its runs (nor a damaged file, written over)
         found.add("summary.json")
     found = sorted(found)
     if found:  # the sweep would write its summary.json over the run's

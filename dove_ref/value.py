@@ -19,14 +19,19 @@ from dove_ref.checks import as_f64, check_number, check_rows, is_real
 from dove_ref.mlp import Params, activation_names, forward, n_layers, param_backward, trainable_keys
 
 
+def check_one_output(value: Params, where: str) -> None:
+    """ValueError unless V has one output: a wider one would broadcast against its (B,) targets."""
+    if value["out_mean"].shape != (1,):
+        raise ValueError(f"{where}: expected V with one output, got {value['out_mean'].shape[0]}")
+
+
 def value_loss(value: Params, s0: np.ndarray, target: np.ndarray) -> tuple[float, Params]:
     """Eq. (6), value part: s0 (B, n), target ucb (B,) -> (L_value, dL_value/d value params)."""
     s0 = as_f64(s0, "value_loss s0")
     check_rows(s0, "value_loss s0")
     target = as_f64(target, "value_loss target", s0.shape[:1])
+    check_one_output(value, "value_loss")
     v, cache = forward(value, s0)
-    if v.shape[1] != 1:
-        raise ValueError(f"value_loss: expected V with one output, got {v.shape[1]}")
     resid = v[:, 0] - target
     B = s0.shape[0]
     grads = param_backward(value, cache, (2.0 * resid / B)[:, None])

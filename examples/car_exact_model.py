@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from collections.abc import Iterator
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
@@ -44,7 +43,7 @@ from dove_ref.checkpoint import save_checkpoint
 from dove_ref.checks import DivergenceError
 from dove_ref.flags import Once, positive_int
 from dove_ref.mlp import Params
-from dove_ref.run_files import make_dir, read_records
+from dove_ref.run_files import make_dir, read_records, write_records
 from dove_ref.runs import format_record
 from dove_ref.sweep import parse_overrides
 from dove_ref.tasks import TASKS
@@ -157,7 +156,7 @@ def main(argv: list[str] | None = None) -> None:
             print(format_record(line), flush=True)
     if args.out is not None:  # a run directory as car_schedules.py reads one
         save_checkpoint(agent, args.out / "checkpoint.npz", task=TASK.name)
-        (args.out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+        write_records(args.out / "metrics.jsonl", records)
 
 
 if __name__ == "__main__":
