@@ -10,7 +10,7 @@
                          (minus our squash penalty P on the pre-tanh output)           networks.py
             value step: roll out again under the new policy, fit V to ucb   eq. (6)    value.py
                         (Config.value_steps times, ours; once by default)
-            stop (DivergenceError) if J, a target or a loss is not finite, or J is beyond
+            stop (DivergenceError) if J, a target, a loss or a gradient is not finite, or J is beyond
             Config.divergence_factor's bound (ours)
 
 The policy is deterministic and never noisy: exploration comes from optimism (beta > 0) alone.

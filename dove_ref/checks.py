@@ -109,6 +109,15 @@ def check_loss(value: float, name: str, where: str) -> float:
     return float(value)
 
 
+def check_gradients(grads: dict[str, np.ndarray], name: str, where: str) -> None:
+    """Stop a run whose loss is finite but whose gradient is not (an overflow inside the backward pass),
+    naming the parameter; before Adam would refuse it with a ValueError meant for bad input."""
+    for key, g in grads.items():
+        if not np.isfinite(g).all():
+            raise DivergenceError(f"the gradient of {name} with respect to {key!r} became non-finite {where}; "
+                                  "stopping the run")
+
+
 def check_bounded(value: float, bound: float, name: str, where: str, why: str) -> float:
     """Stop a run whose objective grew past `bound` while staying finite, naming both (`why`: the bound's
     definition)."""

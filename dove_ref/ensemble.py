@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_step
-from dove_ref.checks import as_f64, check_int, check_loss, check_rng
+from dove_ref.checks import as_f64, check_gradients, check_int, check_loss, check_rng
 from dove_ref.memory import Memory
 from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, param_backward, predict
 from dove_ref.normalizer import fit_normalizer
@@ -134,5 +134,6 @@ def fit_model(
         i = idx[step]  # (M, batch)
         loss, grads = model_loss(model, memory.s[i], memory.a[i], memory.s_next[i], memory.r[i])
         losses[step] = check_loss(loss, "model loss (eq. 1)", f"at model step {step}")
+        check_gradients(grads, "model loss (eq. 1)", f"at model step {step}")
         model, opt = adam_step(model, grads, opt, lr=lr, **adam)
     return model, opt, losses

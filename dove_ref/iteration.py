@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_step
-from dove_ref.checks import check_loss
+from dove_ref.checks import check_gradients, check_loss
 from dove_ref.config import Config
 from dove_ref.mlp import Params
 from dove_ref.networks import squash_penalty
@@ -46,6 +46,7 @@ def policy_value_step(
     if cfg.squash_penalty > 0:
         _, penalty_grads = squash_penalty(policy, s0, cfg.squash_penalty)
         grads = {k: g - penalty_grads[k] for k, g in grads.items()}
+    check_gradients(grads, "policy objective J (eq. 6)", "in a policy step")
     ascent = {k: -g for k, g in grads.items()}  # Adam descends; we maximise J (- the squash penalty)
     policy, policy_opt = adam_step(policy, ascent, policy_opt, lr=cfg.policy_lr, **adam)
     losses, target = [], None
@@ -55,5 +56,6 @@ def policy_value_step(
             check_loss(float(target.sum()), "UCB value target (eq. 5)", "in a value step")
         loss, v_grads = value_loss(value, s0, target)
         losses.append(check_loss(loss, "value loss (eq. 6)", "in a value step"))
+        check_gradients(v_grads, "value loss (eq. 6)", "in a value step")
         value, value_opt = adam_step(value, v_grads, value_opt, lr=cfg.value_lr, **adam)
     return (policy, value, policy_opt, value_opt), (J, float(out.sigma.mean()), losses[0])

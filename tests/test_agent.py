@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib
 
 import gymnasium as gym
 import numpy as np
@@ -479,6 +480,35 @@ def test_an_overflowing_value_fit_stops_the_run_naming_the_value_loss():
     value = {**agent.value, "out_mean": np.array([1e200])}
     with np.errstate(over="ignore", invalid="ignore"), pytest.raises(DivergenceError, match=r"^value loss \(eq. 6\)"):
         policy_value_step(agent.policy, value, agent.model, agent.policy_opt, agent.value_opt, s0, agent.config)
+
+
+@pytest.mark.parametrize("module, name, message", [
+    ("dove_ref.iteration", "ucb_rollout_backward", r"^the gradient of policy objective J \(eq. 6\) with respect to "
+     r"'W0' became non-finite in a policy step; stopping the run$"),
+    ("dove_ref.iteration", "value_loss", r"^the gradient of value loss \(eq. 6\) with respect to 'W0' became "
+     r"non-finite in a value step; stopping the run$"),
+    ("dove_ref.ensemble", "model_loss", r"^the gradient of model loss \(eq. 1\) with respect to 'W0' became "
+     r"non-finite at model step 0; stopping the run$"),
+])
+def test_a_finite_loss_with_a_non_finite_gradient_stops_the_run_naming_the_parameter(monkeypatch, module, name,
+                                                                                       message):
+    """An overflow inside a backward pass, under a finite loss, is a divergence (DivergenceError), not the
+    ValueError that adam_step gives bad input; the run keeps the episodes before it."""
+    target = importlib.import_module(module)
+    real = getattr(target, name)
+
+    def inf_in_w0(*args, **kwargs):  # (grads, dx) from the rollout's backward; (loss, grads) from the losses
+        first, second = real(*args, **kwargs)
+        grads = first if name == "ucb_rollout_backward" else second
+        grads = {**grads, "W0": np.full_like(grads["W0"], np.inf)}
+        return (grads, second) if name == "ucb_rollout_backward" else (first, grads)
+
+    monkeypatch.setattr(target, name, inf_in_w0)
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, TINY)
+    with pytest.raises(DivergenceError, match=message):
+        agent.train(env, episodes=1)
+    assert agent.episode == 0
 
 
 def test_clip_rollout_states_clips_the_agents_rollouts_to_the_observation_box(monkeypatch):

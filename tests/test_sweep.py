@@ -64,10 +64,19 @@ def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path,
         table(tmp_path / "sweep", summaries, "no_such_key")
 
 
-def test_sweep_on_a_local_ray_instance(tmp_path):
+def test_sweep_on_a_local_ray_instance_equals_its_runs_started_alone(tmp_path):
     pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
-    summaries = sweep("sparse_pendulum", ["dove"], [0], tmp_path, overrides={"K": 1, **TINY}, ray_address="local")
-    assert summaries[0]["finished"]
+    overrides = {"K": 2, **TINY}
+    summaries = sweep("sparse_pendulum", ["dove", "dve"], [1], tmp_path / "sweep", overrides=overrides,
+                      ray_address="local")
+    assert [(s["variant"], s["seed"], s["finished"]) for s in summaries] == [("dove", 1, True), ("dve", 1, True)]
+    alone = run(TASKS["sparse_pendulum"], Config(**{**overrides, "seed": 1, "beta": 0.0}), tmp_path / "alone",
+                variant="dve", quiet=True)
+    assert alone["returns"] == summaries[1]["returns"]
+    assert without_time(records(tmp_path / "alone")) == without_time(records(tmp_path / "sweep" / "dve-seed1"))
+    again = sweep("sparse_pendulum", ["dove", "dve"], [1], tmp_path / "sweep", overrides=overrides,
+                  ray_address="local")
+    assert again == summaries  # the finished runs were skipped: their saved summaries, timings and all
 
 
 def _children(pid: int) -> list[int]:
