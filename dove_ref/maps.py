@@ -34,6 +34,8 @@ class Plane:
     y_range: tuple[float, float]
     to_obs: Callable[[np.ndarray, np.ndarray], np.ndarray]
     """(x (G,), y (G,)) -> observations (G, n)."""
+    goal_x: tuple[float, float] | None = None
+    """The goal region's bounds along x (the maps draw those inside x_range as dashed lines), or None."""
 
     def grid(self, size: int) -> tuple[np.ndarray, np.ndarray]:
         """Meshgrid arrays X, Y of shape (size, size), y along rows."""
@@ -60,11 +62,13 @@ def state_maps(agent: DOVE, obs: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def plane_maps(agent: DOVE, plane: Plane, size: int = 41) -> dict[str, np.ndarray]:
-    """`state_maps` on a size x size grid over `plane`: each map (size, size), plus the grid X, Y, the labels
-    and the bounds of the action's first dimension (action_low, action_high: the policy map's scale)."""
+    """`state_maps` on a size x size grid over `plane`: each map (size, size), plus the grid X, Y, the labels,
+    the bounds of the action's first dimension (action_low, action_high: the policy map's scale) and the
+    plane's goal_x (2,) if it has one."""
     X, Y = plane.grid(size)
     maps = state_maps(agent, plane.to_obs(X.ravel(), Y.ravel()))
     labels = {"x_label": np.array(plane.x_label), "y_label": np.array(plane.y_label)}
     low, high = agent.action_space.low[0], agent.action_space.high[0]
     bounds = {"action_low": np.float64(low), "action_high": np.float64(high)}
-    return {"X": X, "Y": Y, **labels, **bounds, **{k: v.reshape(X.shape) for k, v in maps.items()}}
+    goal = {} if plane.goal_x is None else {"goal_x": np.array(plane.goal_x, dtype=np.float64)}
+    return {"X": X, "Y": Y, **labels, **bounds, **goal, **{k: v.reshape(X.shape) for k, v in maps.items()}}

@@ -75,7 +75,8 @@ def require_matplotlib() -> None:
 def _map_panels(maps: dict[str, np.ndarray], keys: list[str], title: str, path: Path,
                 titles: dict[str, str] | None = None, limits: dict[str, tuple[float, float]] | None = None) -> Path:
     """One panel per key; `limits` fixes a key's colour scale (two figures meant to be compared share it).
-    The policy's scale is the action's range, centred, where the maps hold it (maps of older runs do not)."""
+    The policy's scale is the action's range, centred, and the goal region's edges are red dashed lines, where
+    the maps hold them (maps of older runs do not)."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
     for ax, key in zip(axes[0], keys):
@@ -85,6 +86,9 @@ def _map_panels(maps: dict[str, np.ndarray], keys: list[str], title: str, path: 
         # each cell centred on its grid point, as imshow's extent would not
         im = ax.pcolormesh(maps["X"], maps["Y"], maps[key], shading="nearest", cmap=cmap, vmin=vmin, vmax=vmax)
         ax.set(title={**MAP_TITLES, **(titles or {})}[key], xlabel=str(maps["x_label"]), ylabel=str(maps["y_label"]))
+        for x in maps.get("goal_x", ()):  # the goal's edges, where they fall inside the plane
+            if maps["X"].min() < x < maps["X"].max():
+                ax.axvline(float(x), color="red", linestyle="--", linewidth=0.8)
         fig.colorbar(im, ax=ax, label=COLORBAR_LABELS[key])
     fig.suptitle(title)
     fig.tight_layout()

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import gymnasium
 import numpy as np
-from dove_envs import hopper, sparse_mountain_car, sparse_pendulum  # importing dove_envs registers its ids
+from dove_envs import hopper, sparse_pendulum  # importing dove_envs registers its ids
+from dove_envs import sparse_mountain_car as car
 from gymnasium.envs import registration
 
 from dove_ref.checks import action_box, box_space
@@ -105,7 +106,7 @@ TASKS: dict[str, Task] = {
         env_id="dove_envs/SparsePendulum-v0",
         config=Config(),  # the Config defaults were chosen on this task
         plane=Plane("angle theta (rad, 0 = upright)", (-np.pi, np.pi), "angular velocity (rad/s)", (-8.0, 8.0),
-                    pendulum_obs),
+                    pendulum_obs, goal_x=(-sparse_pendulum.GOAL_ANGLE, sparse_pendulum.GOAL_ANGLE)),
         project_states=sparse_pendulum.project_observation,  # perturbed [cos, sin] back onto the unit circle
     ),
     "sparse_mountain_car": Task(
@@ -123,8 +124,9 @@ TASKS: dict[str, Task] = {
         # every seed stops on the divergence check (README, the car's first table).
         config=Config(K=12, B=25, T=25, beta=4.0, reward_std_floor=10.0, perturb_scale=4.0, value_lr=3e-2,
                       value_hidden=(128,), value_steps=5),
-        plane=Plane("position x", (-1.2, 0.6), "velocity v", (-0.07, 0.07), mountain_car_obs),
-        project_states=sparse_mountain_car.project_observation,  # into the Box, never moving left at the left wall
+        plane=Plane("position x", (car.MIN_POSITION, car.MAX_POSITION), "velocity v", (-car.MAX_SPEED, car.MAX_SPEED),
+                    mountain_car_obs, goal_x=(car.GOAL_POSITION, car.MAX_POSITION)),
+        project_states=car.project_observation,  # into the Box, never moving left at the left wall
     ),
     "hopper": HOPPER,
     # The same hopper and Config with MBBL's reward (hopper.MBBL_REWARD), the benchmark of section 7.2: a

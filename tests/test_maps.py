@@ -50,6 +50,18 @@ def test_the_plane_maps_hold_the_action_bounds_for_the_policy_maps_scale(agent):
     assert maps["action_low"].dtype == maps["action_high"].dtype == np.float64
 
 
+def test_the_plane_maps_hold_the_goal_regions_bounds_along_x(agent):
+    from dove_envs import sparse_mountain_car, sparse_pendulum
+
+    maps = plane_maps(agent, PLANE, size=3)
+    assert np.array_equal(maps["goal_x"], [-sparse_pendulum.GOAL_ANGLE, sparse_pendulum.GOAL_ANGLE])
+    assert maps["goal_x"].dtype == np.float64
+    car = TASKS["sparse_mountain_car"].plane
+    assert car.goal_x == (sparse_mountain_car.GOAL_POSITION, car.x_range[1]) == (0.45, 0.6)
+    assert car.x_range == (-1.2, 0.6) and car.y_range == (-0.07, 0.07)
+    assert TASKS["hopper"].plane is None
+
+
 def test_compared_maps_share_the_range_of_their_finite_values():
     from dove_ref.plots import _shared_limits
 

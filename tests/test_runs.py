@@ -651,6 +651,11 @@ def test_the_maps_name_the_run_label_their_colour_bars_and_share_scales_where_co
         shared = (min(before[key].min(), after[key].min()), max(before[key].max(), after[key].max()))
         for name in ("fig1_before_first_reward.png", "fig1_after_first_reward.png"):
             assert panels[name][i][1].get_clim() == shared, (name, key)
+    from dove_envs.sparse_pendulum import GOAL_ANGLE
+
+    for name, fig in drawn.items():  # the goal's edges, |theta| = 15 degrees, on every map
+        for ax in (ax for ax in fig.axes if ax.collections and ax.get_title() and name != "learning_curve.png"):
+            assert sorted(line.get_xdata()[0] for line in ax.lines) == [-GOAL_ANGLE, GOAL_ANGLE], name
     [(policy_title, policy)] = panels["fig1_policy.png"]
     assert policy_title == "policy pi(s)" and policy.get_clim() == (-2.0, 2.0) and policy.get_cmap().name == "coolwarm"
     [(value_title, _), _] = panels["fig1_value.png"]
