@@ -1,10 +1,11 @@
 """Adam (Kingma & Ba, 2014), written out, as a pure function over a dict of arrays.
 
     m <- beta1 m + (1 - beta1) g
-    v <- beta2 v + (1 - beta2) g^2
+    v <- beta2 v + (1 - beta2) (g * g)
     p <- p - lr * m_hat / (sqrt(v_hat) + eps),   m_hat = m / (1 - beta1^t),  v_hat = v / (1 - beta2^t)
 
-This is PyTorch's `torch.optim.Adam` with its defaults (eps outside the square root). Only the keys
+This is the mathematics of PyTorch's `torch.optim.Adam` with its defaults (eps outside the square root), in
+this order of operations; torch's own order rounds differently, by about 2e-16 relative. Only the keys
 present in `grads` are updated; other entries of `params` (normalisers, activation names) pass through.
 """
 
