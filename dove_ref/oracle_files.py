@@ -171,15 +171,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"error: {err}", file=sys.stderr)
                 status = 2
                 continue
-            unstored = [key for key in actual if key not in expected]
+            problems = []
             try:
-                compare(expected, actual, rtol=args.rtol)
-                if unstored:  # OK means every output was verified
-                    raise AssertionError(f"outputs not stored in the file ({len(unstored)}): " + ", ".join(unstored))
-                print(f"OK: {path}")
+                compare({k: v for k, v in expected.items() if k in actual}, actual, rtol=args.rtol)
             except AssertionError as err:
-                print(f"FAIL: {path}\n{err}")
-                status = max(status, 1)
+                problems.append(str(err))
+            # OK means every output was verified, and every stored one recomputed
+            for what, keys in (("outputs not stored in the file", [k for k in actual if k not in expected]),
+                               ("stored outputs that evaluate does not compute", [k for k in expected
+                                                                                 if k not in actual])):
+                if keys:
+                    problems.append(f"{what} ({len(keys)}): " + ", ".join(keys))
+            print(f"FAIL: {path}\n" + "\n\n".join(problems) if problems else f"OK: {path}")
+            status = max(status, 1 if problems else 0)
         return status
     if args.command == "golden":
         directory = Path(args.directory)

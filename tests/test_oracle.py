@@ -665,6 +665,14 @@ def test_cli_check_and_verify_refuse_a_file_without_expected_outputs(tmp_path, c
     assert oracle.main(["verify", str(bare), str(case_path)]) == 1
     out = capsys.readouterr().out
     assert f"FAIL: {bare}" in out and "outputs not stored in the file (1): J" in out and f"OK: {case_path}" in out
+    oracle.save_npz(bare, {**case, **{f"expected/{k}": v for k, v in expected.items() if k != "J"},
+                           "expected/extra": np.zeros(1), "expected/mu": expected["mu"] + 1.0,
+                           "format_version": np.array(oracle.FORMAT_VERSION, dtype=np.int64)})
+    assert oracle.main(["verify", str(bare)]) == 1
+    out = capsys.readouterr().out  # every problem of the file named, each as what it is
+    assert "oracle mismatch: 1 of " in out and "mu" in out and "missing keys" not in out
+    assert "outputs not stored in the file (1): J" in out
+    assert "stored outputs that evaluate does not compute (1): extra" in out
 
 
 def _unreadable(kind: str, good: Path) -> bytes:
