@@ -107,12 +107,11 @@ def plot_learning(records: list[dict], path: Path, title: str, goal: bool = True
     fig, axes = plt.subplots(1, 1 if second is None else 2, figsize=(4.5 if second is None else 9, 3.4),
                              squeeze=False)
     axes[0, 0].plot(episodes, [r["return"] for r in records], marker="o")
-    axes[0, 0].set(xlabel="episode", ylabel="return", title="episodic return")
+    axes[0, 0].set(xlabel="episode", ylabel=METRIC_LABELS["return"], title="episodic return")
     if second is not None:
         axes[0, 1].plot(episodes, [r[second] for r in records], marker="o", color="tab:green")
-        labels = ((METRIC_LABELS["goal_steps"], "goal steps") if second == "goal_steps"
-                  else (second, f"{second.removeprefix('mean_')}, episode mean"))
-        axes[0, 1].set(xlabel="episode", ylabel=labels[0], title=labels[1])
+        title = "goal steps" if second == "goal_steps" else f"{second.removeprefix('mean_')}, episode mean"
+        axes[0, 1].set(xlabel="episode", ylabel=METRIC_LABELS.get(second, second), title=title)
     for ax in axes[0]:
         _integer_episodes(ax)
     fig.suptitle(title)

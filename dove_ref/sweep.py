@@ -126,11 +126,11 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
         print(f"# {v} seed {s}: {labels[status]} ({d})", flush=True)
     todo = [(v, s, d) for v, s, d, status in jobs if status != "skip"]
     args = [(task_name, v, s, overrides, str(d)) for v, s, d in todo]
-    if ray_address is not None:
-        run_on_ray(args, ray_address)
-    elif todo:
+    if todo:
         task = get_task(task_name)
-        for i, summary in run_local(args, workers or os.cpu_count() or 1):
+        ended = (run_on_ray(args, ray_address) if ray_address is not None
+                 else run_local(args, workers or os.cpu_count() or 1))
+        for i, summary in ended:
             v, s, _ = todo[i]
             stopped = f" stopped: {summary['stopped']}" if summary["stopped"] else ""
             print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)

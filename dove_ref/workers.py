@@ -4,6 +4,7 @@ Each run is `run_one`, an ordinary `runs.run` of one (variant, seed) in its own 
 those of the same run started alone with the same BLAS thread count. A local sweep's workers end with the
 sweep that started them: when it is done, when a run fails or Ctrl-C stops it (they are terminated; each
 run keeps the episodes it finished, checkpoints being written atomically), and when it is killed (they exit).
+On Ray, a failed run or Ctrl-C cancels the tasks not yet ended. Both yield each run's summary as it ends.
 """
 
 from __future__ import annotations
@@ -118,11 +119,20 @@ def require_ray():
     return ray
 
 
-def run_on_ray(args: list[tuple], address: str) -> None:
-    """run_one(*a) for each a in args as Ray tasks of one CPU each, on the cluster at `address` ("local": a
-    local Ray instance), with a local sweep's BLAS thread counts."""
+def run_on_ray(args: list[tuple], address: str) -> Iterator[tuple[int, dict]]:
+    """(i, summary of run_one(*args[i])) as each run ends, from Ray tasks of one CPU each on the cluster at
+    `address` ("local": a local Ray instance), with a local sweep's BLAS thread counts. An exception in a
+    run, or a KeyboardInterrupt, cancels the tasks not yet ended."""
     ray = require_ray()
     ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
              runtime_env={"env_vars": {name: os.environ.get(name, "1") for name in THREAD_VARS}})  # as a local sweep
     remote = ray.remote(num_cpus=1)(run_one)
-    ray.get([remote.remote(*a) for a in args])
+    pending = {remote.remote(*a): i for i, a in enumerate(args)}
+    try:
+        while pending:
+            [done], _ = ray.wait(list(pending), num_returns=1)
+            yield pending.pop(done), ray.get(done)
+    except BaseException:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise

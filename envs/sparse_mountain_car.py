@@ -81,7 +81,8 @@ def project_observation(obs: np.ndarray) -> np.ndarray:
     the Box's edges, and a model is never corrected at a state the car cannot be in."""
     obs = check_batch(obs, 2, "mountain car project_observation: [x, v]")
     obs = np.clip(obs, OBS_LOW, OBS_HIGH)  # float64, onto the Box's float32 edges
-    obs[..., 1] = np.where((obs[..., 0] <= OBS_LOW[0]) & (obs[..., 1] < 0), 0.0, obs[..., 1])
+    # at x <= -1.2 in float64 too: the float32 edge lies just below it, and no float32 state lies between
+    obs[..., 1] = np.where((obs[..., 0] <= MIN_POSITION) & (obs[..., 1] < 0), 0.0, obs[..., 1])
     return obs
 
 

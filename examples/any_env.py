@@ -26,5 +26,6 @@ if __name__ == "__main__":
     try:
         task = get_task(sys.argv[1])
     except ValueError as err:
-        sys.exit(f"{USAGE}\nany_env.py: error: {err}")
+        print(f"{USAGE}\nany_env.py: error: {err}", file=sys.stderr)
+        sys.exit(2)  # a usage error, as argparse's
     main(task, sys.argv[2:])

@@ -56,8 +56,9 @@ JSON: {"machine": {...}, "peak": {...}, "ufuncs": {"numpy": {"tanh_ns": ..., "ex
 same or null}, "step": [one object per size], "model": [...], "env": [...], "concurrent": [one object per
 size, with "copies" and "per_step_s" = median_s / copies]}.
 Every timed object has "size" (its name), "median_s", "min_s", "max_s", "spread" ((max - min) /
-median) and "times_s"; peak and step objects (and their "torch") also have "round_medians_s", the
-median of each round. Step objects also have "flops", "gflops", "frac_peak", "torch" (the same
+median) and "times_s"; peak and step objects, and a step's "torch", also have "round_medians_s", the
+median of each round. The peak also has "flops", "gflops", and "torch_gflops", "torch_threads" and
+"torch_version" (with torch only). Step objects also have "flops", "gflops", "frac_peak", "torch" (the same
 timing keys, or null), "ratio_numpy_torch" (or null), "round_ratios" (NumPy's median / PyTorch's in
 each round, or null), "check" (J and value loss of both), and "tanh_elements" and "exp_elements".
 """

@@ -116,7 +116,7 @@ def test_the_any_env_script_runs_an_env_id_into_its_default_directory(tmp_path):
 
 @pytest.mark.parametrize("argv, code, message", [
     (["CartPole-v1"], 2, "error: CartPole-v1: action_space: DOVE needs a gymnasium.spaces.Box, got Discrete"),
-    (["Nope-v0"], 1, "any_env.py: error: 'Nope-v0' is neither a task"),
+    (["Nope-v0"], 2, "any_env.py: error: 'Nope-v0' is neither a task"),
     ([], 2, "usage: python examples/any_env.py ENV_ID [flags]"),
 ])
 def test_the_any_env_script_refuses_an_env_it_cannot_run_before_writing_anything(argv, code, message, tmp_path):

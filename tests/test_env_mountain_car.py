@@ -164,8 +164,8 @@ def test_project_observation_maps_perturbed_states_onto_states_of_the_env():
     rng = np.random.default_rng(0)
     valid = np.stack([rng.uniform(low[0], high[0], 50), rng.uniform(low[1], high[1], 50)], axis=-1)
     np.testing.assert_array_equal(mc.project_observation(valid), valid)
-    wild = np.array([[-1.5, -0.1], [-1.5, 0.03], [0.9, 0.2], [-0.5, -0.5], [0.7, -0.01]])
-    expected = np.array([[low[0], 0.0], [low[0], 0.03], high, [-0.5, low[1]], [high[0], -0.01]])
+    wild = np.array([[-1.5, -0.1], [-1.5, 0.03], [0.9, 0.2], [-0.5, -0.5], [0.7, -0.01], [-1.2, -0.01]])
+    expected = np.array([[low[0], 0.0], [low[0], 0.03], high, [-0.5, low[1]], [high[0], -0.01], [-1.2, 0.0]])
     np.testing.assert_array_equal(mc.project_observation(wild), expected)
     assert mc.project_observation(np.zeros((3, 4, 2))).shape == (3, 4, 2)
     with pytest.raises(ValueError, match=r"shape \(\.\.\., 2\)"):

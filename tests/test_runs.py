@@ -680,8 +680,9 @@ def test_the_learning_curve_sets_the_return_beside_goal_steps_or_else_an_info_me
     for task, name in runs:
         main(task, [*tiny_argv(tmp_path / name), "--plot"])
         assert json.loads((tmp_path / name / "summary.json").read_text())["goal"] is task.goal
-    learning = [labels for labels in drawn if labels[0] == "return"]
-    assert learning == [["return", "steps in goal region"], ["return", "mean_x_velocity"], ["return"]]
+    learning = [labels for labels in drawn if labels[0] == "episodic return"]  # plots.METRIC_LABELS's
+    assert learning == [["episodic return", "steps in goal region"],
+                        ["episodic return", "forward velocity (m/s), episode mean"], ["episodic return"]]
 
 
 def test_a_task_without_a_goal_does_not_report_reward_finding(tmp_path, capsys):

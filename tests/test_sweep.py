@@ -64,12 +64,14 @@ def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path,
         table(tmp_path / "sweep", summaries, "no_such_key")
 
 
-def test_sweep_on_a_local_ray_instance_equals_its_runs_started_alone(tmp_path):
+def test_sweep_on_a_local_ray_instance_equals_its_runs_started_alone(tmp_path, capsys):
     pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
     overrides = {"K": 2, **TINY}
     summaries = sweep("sparse_pendulum", ["dove", "dve"], [1], tmp_path / "sweep", overrides=overrides,
                       ray_address="local")
     assert [(s["variant"], s["seed"], s["finished"]) for s in summaries] == [("dove", 1, True), ("dve", 1, True)]
+    done = sorted(line for line in capsys.readouterr().out.splitlines() if line.startswith("# done "))
+    assert [line.split(":")[0] for line in done] == ["# done dove seed 1", "# done dve seed 1"]  # as each ends
     alone = run(TASKS["sparse_pendulum"], Config(**{**overrides, "seed": 1, "beta": 0.0}), tmp_path / "alone",
                 variant="dve", quiet=True)
     assert alone["returns"] == summaries[1]["returns"]
@@ -77,6 +79,7 @@ def test_sweep_on_a_local_ray_instance_equals_its_runs_started_alone(tmp_path):
     again = sweep("sparse_pendulum", ["dove", "dve"], [1], tmp_path / "sweep", overrides=overrides,
                   ray_address="local")
     assert again == summaries  # the finished runs were skipped: their saved summaries, timings and all
+    assert "# done " not in capsys.readouterr().out
 
 
 def _children(pid: int) -> list[int]:
