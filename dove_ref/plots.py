@@ -110,8 +110,8 @@ def plot_learning(records: list[dict], path: Path, title: str, goal: bool = True
     axes[0, 0].set(xlabel="episode", ylabel=METRIC_LABELS["return"], title="episodic return")
     if second is not None:
         axes[0, 1].plot(episodes, [r[second] for r in records], marker="o", color="tab:green")
-        title = "goal steps" if second == "goal_steps" else f"{second.removeprefix('mean_')}, episode mean"
-        axes[0, 1].set(xlabel="episode", ylabel=METRIC_LABELS.get(second, second), title=title)
+        panel = "goal steps" if second == "goal_steps" else f"{second.removeprefix('mean_')}, episode mean"
+        axes[0, 1].set(xlabel="episode", ylabel=METRIC_LABELS.get(second, second), title=panel)
     for ax in axes[0]:
         _integer_episodes(ax)
     fig.suptitle(title)
