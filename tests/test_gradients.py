@@ -49,8 +49,11 @@ activations = st.sampled_from(HIDDEN_ACTIVATIONS)
 members = st.integers(1, 5)
 batches = st.integers(1, 6)
 horizons = st.integers(1, 5)
-# gamma = 0 exactly, or >= 0.01: a gamma of 1e-55 makes gamma^t terms that no finite difference resolves
-gammas = st.one_of(st.sampled_from([0.0, 0.99]), st.floats(0.01, 0.999))
+# gamma = 0 exactly, or >= 0.01: a gamma of 1e-55 makes gamma^t terms that no finite difference resolves.
+# gamma = 0 (J from r_0 alone: no gradient through time) in about 1 example in 10, not in 1 in 4 as a one_of
+# of it would give, so that most examples back-propagate through every step
+gammas = st.integers(0, 9).flatmap(
+    lambda k: st.just(0.0) if k == 0 else st.just(0.99) if k == 1 else st.floats(0.01, 0.999))
 positive_betas = st.floats(0.1, 5.0)
 eps_sigmas = st.sampled_from([1e-8, 1e-6])
 
@@ -274,12 +277,15 @@ def test_ucb_rollout_gradients(
 
 @given(
     seed=seeds, n=dims, m=dims, hidden=hidden_sizes, acts=st.tuples(activations, activations, activations),
-    M=members, B=batches, T=horizons, gamma=gammas, beta=st.floats(0.0, 5.0), quantile=st.floats(0.1, 0.4),
+    M=members, B=batches, T=st.integers(2, 5), gamma=st.floats(0.3, 0.999), beta=st.floats(0.0, 5.0),
+    quantile=st.floats(0.1, 0.4),
 )
 def test_ucb_rollout_gradients_with_predicted_states_clipped(seed, n, m, hidden, acts, M, B, T, gamma, beta, quantile):
     """As test_ucb_rollout_gradients, with every predicted state clipped to a box (Config.clip_rollout_states)
     whose bounds are the `quantile` and 1 - `quantile` quantiles of the unclipped rollout's states per
     dimension (unbounded in one dimension when n > 1), so that some states are clipped and others not.
+    T >= 2 and gamma > 0, so that a clipped state reaches J through later steps (at gamma = 0 only r_0 counts,
+    and a wrong mask goes unseen).
     The clip is piecewise linear like relu: an example whose stencil moves any state across a bound (its
     inside pattern changes) is rejected."""
     rng = np.random.default_rng(seed)
