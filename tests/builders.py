@@ -70,21 +70,23 @@ def random_networks(
     n: int,
     m: int,
     M: int,
-    hidden: tuple[int, ...],
+    hidden: tuple[int, ...] | tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]],
     activations: tuple[str, str, str],
     member_spread: float | None = None,
 ) -> tuple[Params, Params, Params]:
     """(policy, model, value) for rollouts: policy n -> m (tanh output), model M particles n + m -> n + 1,
-    value n -> 1. `member_spread=p` gives every particle member 0's weights plus p * N(0, 1) noise
-    (p = 0: identical particles, zero ensemble spread); None: independent particles."""
+    value n -> 1, with the hidden widths `hidden` each, or (policy's, model's, value's). `member_spread=p`
+    gives every particle member 0's weights plus p * N(0, 1) noise (p = 0: identical particles, zero
+    ensemble spread); None: independent particles."""
     policy_act, model_act, value_act = activations
-    policy = random_mlp(rng, (n, *hidden, m), policy_act, "tanh")
-    model = random_mlp(rng, (n + m, *hidden, n + 1), model_act, members=M)
+    policy_hidden, model_hidden, value_hidden = hidden if isinstance(hidden[0], tuple) else (hidden,) * 3
+    policy = random_mlp(rng, (n, *policy_hidden, m), policy_act, "tanh")
+    model = random_mlp(rng, (n + m, *model_hidden, n + 1), model_act, members=M)
     if member_spread is not None:
         for key in (k for k in model if k[0] in "Wb" and k[1:].isdigit()):
             base = np.broadcast_to(model[key][:1], model[key].shape)
             model[key] = base + member_spread * rng.standard_normal(base.shape)
-    value = random_mlp(rng, (n, *hidden, 1), value_act)
+    value = random_mlp(rng, (n, *value_hidden, 1), value_act)
     return policy, model, value
 
 

@@ -226,7 +226,8 @@ def rollout_pairs(cache, acts):
 @pytest.mark.parametrize("beta_kind", ["zero", "positive"])
 @pytest.mark.parametrize("spread", ["independent", "near_zero"])
 @given(
-    seed=seeds, n=dims, m=dims, hidden=hidden_sizes, acts=st.tuples(activations, activations, activations),
+    seed=seeds, n=dims, m=dims, hidden=st.tuples(hidden_sizes, hidden_sizes, hidden_sizes),
+    acts=st.tuples(activations, activations, activations),
     M=members, B=batches, T=horizons, gamma=gammas, beta=positive_betas, eps_sigma=eps_sigmas,
     member_spread=st.sampled_from([0.0, 1e-7, 1e-4]),
 )
@@ -276,9 +277,9 @@ def test_ucb_rollout_gradients(
 
 
 @given(
-    seed=seeds, n=dims, m=dims, hidden=hidden_sizes, acts=st.tuples(activations, activations, activations),
-    M=members, B=batches, T=st.integers(2, 5), gamma=st.floats(0.3, 0.999), beta=st.floats(0.0, 5.0),
-    quantile=st.floats(0.1, 0.4),
+    seed=seeds, n=dims, m=dims, hidden=st.tuples(hidden_sizes, hidden_sizes, hidden_sizes),
+    acts=st.tuples(activations, activations, activations), M=members, B=batches, T=st.integers(2, 5),
+    gamma=st.floats(0.3, 0.999), beta=st.floats(0.0, 5.0), quantile=st.floats(0.1, 0.4),
 )
 def test_ucb_rollout_gradients_with_predicted_states_clipped(seed, n, m, hidden, acts, M, B, T, gamma, beta, quantile):
     """As test_ucb_rollout_gradients, with every predicted state clipped to a box (Config.clip_rollout_states)
