@@ -12,8 +12,8 @@ from gymnasium import spaces
 
 
 class DivergenceError(FloatingPointError):
-    """A training loss or objective became non-finite, or grew past its bound; the run stops instead of
-    logging NaNs or numbers of no meaning."""
+    """A training loss, objective or gradient became non-finite, or J grew past its bound; the run stops
+    instead of logging NaNs or numbers of no meaning."""
 
 
 def as_f64(x: object, name: str, shape: tuple[int | None, ...] | None = None) -> np.ndarray:

@@ -234,7 +234,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     try:
         summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
                           ray_address=args.ray)
-    except KeyboardInterrupt:  # Ctrl-C; the workers are terminated (workers.run_local)
+    except KeyboardInterrupt:  # Ctrl-C; the local workers are terminated, Ray's tasks cancelled (workers.py)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # exiting: a second Ctrl-C would only add a traceback
         print("\n# interrupted: each run keeps the episodes it finished; the same command again resumes them",
               file=sys.stderr, flush=True)

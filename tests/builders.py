@@ -79,7 +79,8 @@ def random_networks(
     gives every particle member 0's weights plus p * N(0, 1) noise (p = 0: identical particles, zero
     ensemble spread); None: independent particles."""
     policy_act, model_act, value_act = activations
-    policy_hidden, model_hidden, value_hidden = hidden if isinstance(hidden[0], tuple) else (hidden,) * 3
+    per_network = bool(hidden) and isinstance(hidden[0], tuple)  # () is no hidden layer, in all three
+    policy_hidden, model_hidden, value_hidden = hidden if per_network else (hidden,) * 3
     policy = random_mlp(rng, (n, *policy_hidden, m), policy_act, "tanh")
     model = random_mlp(rng, (n + m, *model_hidden, n + 1), model_act, members=M)
     if member_spread is not None:

@@ -493,7 +493,7 @@ def test_an_overflowing_value_fit_stops_the_run_naming_the_value_loss():
 def test_a_finite_loss_with_a_non_finite_gradient_stops_the_run_naming_the_parameter(monkeypatch, module, name,
                                                                                        message):
     """An overflow inside a backward pass, under a finite loss, is a divergence (DivergenceError), not the
-    ValueError that adam_step gives bad input; the run keeps the episodes before it."""
+    ValueError that adam_step gives bad input."""
     target = importlib.import_module(module)
     real = getattr(target, name)
 

@@ -52,7 +52,7 @@ horizons = st.integers(1, 5)
 # gamma = 0 exactly, or >= 0.01: a gamma of 1e-55 makes gamma^t terms that no finite difference resolves.
 # gamma = 0 (J from r_0 alone: no gradient through time) in about 1 example in 10, not in 1 in 4 as a one_of
 # of it would give, so that most examples back-propagate through every step
-gammas = st.integers(0, 9).flatmap(
+gammas = st.sampled_from(range(10)).flatmap(  # integers(0, 9) would favour 0 (about 1 in 5)
     lambda k: st.just(0.0) if k == 0 else st.just(0.99) if k == 1 else st.floats(0.01, 0.999))
 positive_betas = st.floats(0.1, 5.0)
 eps_sigmas = st.sampled_from([1e-8, 1e-6])

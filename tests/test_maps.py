@@ -62,6 +62,25 @@ def test_the_plane_maps_hold_the_goal_regions_bounds_along_x(agent):
     assert TASKS["hopper"].plane is None
 
 
+def test_only_the_goal_edges_inside_the_plane_are_drawn(monkeypatch, tmp_path):
+    """The car's goal region runs from x = 0.45 to the plane's right edge, 0.6: one line, at 0.45. Skipped
+    without matplotlib."""
+    pytest.importorskip("matplotlib")
+    from matplotlib.figure import Figure
+
+    from dove_ref.plots import _map_panels
+
+    plane = TASKS["sparse_mountain_car"].plane
+    X, Y = plane.grid(5)
+    maps = {"X": X, "Y": Y, "x_label": np.array(plane.x_label), "y_label": np.array(plane.y_label),
+            "goal_x": np.array(plane.goal_x), "value": X + Y}
+    drawn = []
+    monkeypatch.setattr(Figure, "savefig", lambda fig, *_, **__: drawn.append(fig))
+    _map_panels(maps, ["value"], "car", tmp_path / "value.png")
+    [ax] = [ax for ax in drawn[0].axes if ax.get_title()]
+    assert [line.get_xdata()[0] for line in ax.lines] == [0.45]
+
+
 def test_compared_maps_share_the_range_of_their_finite_values():
     from dove_ref.plots import _shared_limits
 

@@ -82,6 +82,34 @@ def test_sweep_on_a_local_ray_instance_equals_its_runs_started_alone(tmp_path, c
     assert "# done " not in capsys.readouterr().out
 
 
+def test_a_sweep_on_ray_yields_each_run_as_it_ends_and_cancels_the_rest_when_one_fails(tmp_path, monkeypatch):
+    """workers.run_on_ray with a stand-in run_one (a local function: Ray pickles it by value) that sleeps
+    `seed` seconds and then writes `out`: the shorter run comes first, and a failed run raises at once, the
+    other cancelled (it never writes its file) rather than left running."""
+    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+    from dove_ref import workers
+
+    def sleeper(task_name, variant, seed, overrides, out):
+        import time
+        from pathlib import Path
+
+        time.sleep(seed)
+        if variant == "fails":
+            raise RuntimeError(f"run {seed} failed")
+        Path(out).write_text("ended")
+        return {"seed": seed}
+
+    monkeypatch.setattr(workers, "run_one", sleeper)
+    a, b, c = (str(tmp_path / name) for name in "abc")
+    assert list(workers.run_on_ray([("t", "ok", 4, {}, a), ("t", "ok", 0, {}, b)], "local")) == [
+        (1, {"seed": 0}), (0, {"seed": 4})]
+    start = time.perf_counter()
+    with pytest.raises(Exception, match="run 1 failed"):
+        list(workers.run_on_ray([("t", "fails", 1, {}, a), ("t", "ok", 6, {}, c)], "local"))
+    time.sleep(max(0.0, start + 10 - time.perf_counter()))  # past the 6 s the other run would take
+    assert not Path(c).exists()
+
+
 def _children(pid: int) -> list[int]:
     path = Path(f"/proc/{pid}/task/{pid}/children")
     return [int(c) for c in path.read_text().split()] if path.exists() else []
