@@ -21,6 +21,7 @@ import json
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -57,11 +58,13 @@ VARIANTS: dict[str, dict[str, object]] = {
 a single particle with a greedy value (Appendix C)."""
 
 
-def build_parser(task: Task) -> argparse.ArgumentParser:
+def build_parser(task: Task, parents: Sequence[argparse.ArgumentParser] = ()) -> argparse.ArgumentParser:
     """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, --overwrite, --quiet,
-    --elementwise-threads, and every Config field (flags.add_config_flags)."""
+    --elementwise-threads, every Config field (flags.add_config_flags), and the flags of `parents` (a script's
+    own, such as hopper.py's --reward: listed in --help, parsed and not used here)."""
     # a short usage line: argparse's own lists every Config field (about 40 lines) above each usage error
-    parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.", usage="%(prog)s [--variant V] "
+    parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.", parents=list(parents),
+                                     usage="%(prog)s [--variant V] "
                                      "[--seed S] [--episodes K] [--out DIR] [--resume] [--plot] [--FIELD VALUE ...] "
                                      "(--help lists every flag)")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove",
@@ -246,12 +249,12 @@ def keep_freed_memory() -> bool:
     return all(mallopt(option, value) == 1 for option, value in settings)
 
 
-def main(task: Task, argv: list[str] | None = None) -> dict:
+def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.ArgumentParser] = ()) -> dict:
     """Parse the command line and run; the body of every example script (it keeps freed memory in the
     process, see `keep_freed_memory`, and sets `blocks.set_threads` from --elementwise-threads). Bad flags,
     a run directory the run may not write (or whose checkpoint cannot be read), an env whose package is
     missing and a missing matplotlib for --plot are argparse errors, before any training."""
-    parser = build_parser(task)
+    parser = build_parser(task, parents)
     args = parser.parse_args(argv)
     try:
         cfg = config_from_args(task, args)

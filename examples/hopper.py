@@ -19,8 +19,7 @@ REWARDS = {"v5": "hopper", "mbbl": "hopper_mbbl"}
 
 if __name__ == "__main__":
     choice = argparse.ArgumentParser(add_help=False)
-    choice.add_argument("--reward", choices=sorted(REWARDS), default="v5")
-    known, rest = choice.parse_known_args()
-    if {"-h", "--help"} & set(rest):
-        print("--reward {mbbl,v5}: Hopper-v5's reward (v5, the default; task hopper) or MBBL's (task hopper_mbbl)")
-    main(TASKS[REWARDS[known.reward]], rest)
+    choice.add_argument("--reward", choices=sorted(REWARDS), default="v5",
+                        help="Hopper-v5's reward (v5, the default; task hopper) or MBBL's (task hopper_mbbl)")
+    known, _ = choice.parse_known_args()
+    main(TASKS[REWARDS[known.reward]], parents=[choice])

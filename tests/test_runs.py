@@ -720,6 +720,9 @@ def test_hopper_example_picks_the_reward_by_flag(tmp_path):
     bad = subprocess.run([sys.executable, str(ROOT / "examples" / "hopper.py"), "--reward", "mujoco"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "invalid choice: 'mujoco'" in bad.stderr
+    usage = subprocess.run([sys.executable, str(ROOT / "examples" / "hopper.py"), "--help"], capture_output=True,
+                           text=True, timeout=60, check=True).stdout
+    assert usage.startswith("usage: hopper.py ") and "\n  --reward {mbbl,v5}    Hopper-v5's reward" in usage
 
 
 def test_ctrl_c_says_how_to_go_on_resume_after_a_finished_episode_else_overwrite(tmp_path, monkeypatch, capsys):
