@@ -149,7 +149,7 @@ def summary_kind(directory: Path) -> str | None:
     """What directory/summary.json holds: "run" (one object), "sweep" (a list of run summaries), or None (no
     such file, or not JSON)."""
     try:
-        data = json.loads((Path(directory) / "summary.json").read_text())
+        data = read_json(Path(directory) / "summary.json", "a summary")
     except (OSError, ValueError):
         return None
     return "run" if isinstance(data, dict) else "sweep" if isinstance(data, list) else None

@@ -23,6 +23,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -249,6 +250,14 @@ def keep_freed_memory() -> bool:
     return all(mallopt(option, value) == 1 for option, value in settings)
 
 
+def exit_interrupted(how_to_go_on: str) -> NoReturn:
+    """Exit a command stopped by Ctrl-C with status 130 and one line, `# interrupted` + how_to_go_on, on stderr
+    (the run script's and the sweep's)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # exiting: a second Ctrl-C would only add a traceback
+    print(f"\n# interrupted{how_to_go_on}", file=sys.stderr, flush=True)
+    raise SystemExit(130) from None
+
+
 def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.ArgumentParser] = ()) -> dict:
     """Parse the command line and run; the body of every example script (it keeps freed memory in the
     process, see `keep_freed_memory`, and sets `blocks.set_threads` from --elementwise-threads). Bad flags,
@@ -274,12 +283,10 @@ def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.A
         summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume,
                       overwrite=args.overwrite, quiet=args.quiet)
     except KeyboardInterrupt:  # Ctrl-C: the traceback would only say where in the episode it came
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # exiting: a second Ctrl-C would only add a traceback
-        message = (f": {out} keeps the episodes the run finished; the same command with --resume continues it"
-                   if (out / "checkpoint.npz").exists() else
-                   f" before the run saved a checkpoint: the same command with --overwrite starts it in {out} again")
-        print(f"\n# interrupted{message}", file=sys.stderr, flush=True)
-        raise SystemExit(130) from None
+        exit_interrupted(f": {out} keeps the episodes the run finished; the same command with --resume continues it"
+                         if (out / "checkpoint.npz").exists() else
+                         f" before the run saved a checkpoint: the same command with --overwrite starts it in {out} "
+                         "again")
     if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
         raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)
     if not args.quiet:

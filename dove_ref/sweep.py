@@ -20,8 +20,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import signal
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -40,7 +38,7 @@ from dove_ref.run_files import (
     sweep_run_dir,
     write_json,
 )
-from dove_ref.runs import VARIANTS, check_variants, outcome
+from dove_ref.runs import VARIANTS, check_variants, exit_interrupted, outcome
 from dove_ref.tasks import TASKS, Task, get_task
 from dove_ref.workers import require_ray, run_config, run_local, run_on_ray
 
@@ -235,10 +233,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
                           ray_address=args.ray)
     except KeyboardInterrupt:  # Ctrl-C; the local workers are terminated, Ray's tasks cancelled (workers.py)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # exiting: a second Ctrl-C would only add a traceback
-        print("\n# interrupted: each run keeps the episodes it finished; the same command again resumes them",
-              file=sys.stderr, flush=True)
-        raise SystemExit(130) from None
+        exit_interrupted(": each run keeps the episodes it finished; the same command again resumes them")
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
             print(table(out, summaries, metric, goal=task.goal), flush=True)
