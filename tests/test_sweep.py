@@ -120,6 +120,29 @@ def _alive(pid: int) -> bool:
     return status.exists() and "\nState:\tZ" not in status.read_text()
 
 
+def _workers(pid: int) -> list[int]:
+    """The sweep's worker processes among pid's children (spawned by multiprocessing)."""
+    return [c for c in _children(pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+
+
+def _gone_within(pids: list[int], seconds: float) -> bool:
+    deadline = time.monotonic() + seconds
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    return not any(_alive(p) for p in pids)
+
+
+def _kill_survivors(pids: list[int]) -> None:
+    """SIGKILL to those still alive: a failing test must not leave them behind."""
+    for pid in pids:
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+needs_children = pytest.mark.skipif(not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(),
+                                    reason="needs Linux's /proc/<pid>/task/<pid>/children")
+
+
 def _after_first_episode(script: str, tmp_path: Path, **popen) -> tuple[subprocess.Popen, list[int]]:
     """A tiny run of 500 episodes into tmp_path/dove-seed0, as a sweep ("sweep"), `sweep.sweep` called from Python
     ("api") or the run script ("run"), started with these Popen arguments; once its first episode is recorded, the
@@ -138,35 +161,28 @@ def _after_first_episode(script: str, tmp_path: Path, **popen) -> tuple[subproce
     while not (metrics.exists() and metrics.read_text().count("\n") >= 1):
         assert time.monotonic() < deadline and proc.poll() is None, f"the {script} never got going"
         time.sleep(0.2)
-    return proc, [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    return proc, _workers(proc.pid)
 
 
+@needs_children
 def test_workers_of_a_killed_sweep_stop(tmp_path):
     """A sweep stopped by SIGTERM (not Ctrl-C, which reaches the whole process group) takes its
     workers with it, instead of leaving them running and writing into the run directories."""
-    if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
-        pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
     proc, workers = _after_first_episode("sweep", tmp_path, stderr=subprocess.DEVNULL)
     assert workers, "no worker process found"
     proc.terminate()
     proc.wait(timeout=30)
-    deadline = time.monotonic() + 15
     try:
-        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not any(_alive(w) for w in workers), "the sweep's workers outlived it"
-    finally:  # a failing run must not leave them behind
-        for w in workers:
-            if _alive(w):
-                os.kill(w, signal.SIGKILL)
+        assert _gone_within(workers, 15), "the sweep's workers outlived it"
+    finally:
+        _kill_survivors(workers)
 
 
+@needs_children
 @pytest.mark.parametrize("script", ["sweep", "run"])
 def test_ctrl_c_twice_stops_a_sweep_or_a_run_at_once_with_a_message_not_a_traceback(script, tmp_path):
     """Ctrl-C reaches the whole process group, workers included, and is often pressed twice: the second used to
     hang the sweep in its pool's shutdown, with its worker still running."""
-    if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
-        pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
     # its own process group, as a terminal's foreground job; SIGINT as a terminal leaves it (a shell's background
     # job, as CI may be, ignores it, and the ignoring would be inherited)
     proc, workers = _after_first_episode(script, tmp_path, stderr=subprocess.PIPE, text=True, start_new_session=True,
@@ -179,21 +195,15 @@ def test_ctrl_c_twice_stops_a_sweep_or_a_run_at_once_with_a_message_not_a_traceb
         _, err = proc.communicate(timeout=30)
         lines = [line for line in err.splitlines() if line.strip()]  # no traceback, no resource warning
         assert proc.returncode == 130 and len(lines) == 1 and lines[0].startswith("# interrupted"), err
-        deadline = time.monotonic() + 15
-        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not any(_alive(w) for w in workers), "the sweep's worker outlived it"
-    finally:  # a failing test must not leave them behind
-        for pid in [proc.pid, *workers]:
-            if _alive(pid):
-                os.kill(pid, signal.SIGKILL)
+        assert _gone_within(workers, 15), "the sweep's worker outlived it"
+    finally:
+        _kill_survivors([proc.pid, *workers])
 
 
+@needs_children
 def test_ctrl_c_on_a_sweep_called_from_python_terminates_its_workers(tmp_path):
     """Outside the command line (a notebook, a script), the KeyboardInterrupt is the caller's: the workers must not
     go on to their last episode while the interpreter waits for them at exit."""
-    if not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists():
-        pytest.skip("needs Linux's /proc/<pid>/task/<pid>/children")
     proc, workers = _after_first_episode("api", tmp_path, stderr=subprocess.PIPE, text=True, start_new_session=True,
                                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert workers
@@ -201,15 +211,10 @@ def test_ctrl_c_on_a_sweep_called_from_python_terminates_its_workers(tmp_path):
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
         assert proc.returncode != 0 and "KeyboardInterrupt" in err
-        deadline = time.monotonic() + 15
-        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not any(_alive(w) for w in workers), "the sweep's worker outlived it"
+        assert _gone_within(workers, 15), "the sweep's worker outlived it"
         assert len(records(tmp_path / "dove-seed0")) < 500
     finally:
-        for pid in [proc.pid, *workers]:
-            if _alive(pid):
-                os.kill(pid, signal.SIGKILL)
+        _kill_survivors([proc.pid, *workers])
 
 
 def test_a_failed_run_terminates_the_other_workers_of_a_local_sweep(tmp_path):
@@ -221,7 +226,7 @@ def test_a_failed_run_terminates_the_other_workers_of_a_local_sweep(tmp_path):
     started = time.monotonic()
     with pytest.raises(ValueError, match=r"Config\.gamma"):
         list(run_local(args, workers=2))
-    workers = [c for c in _children(os.getpid()) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    workers = _workers(os.getpid())
     assert not any(_alive(w) for w in workers) and time.monotonic() - started < 60
     metrics = tmp_path / "dove-seed0" / "metrics.jsonl"  # the first run, stopped in or before its first episodes
     assert not metrics.exists() or len(records(tmp_path / "dove-seed0")) < 500
