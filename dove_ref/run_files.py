@@ -30,6 +30,12 @@ def write_records(path: Path, records: list[dict]) -> None:
     Path(path).write_text("".join(json.dumps(r) + "\n" for r in records))
 
 
+def append_record(path: Path, record: dict) -> None:
+    """One more line of a metrics.jsonl that `write_records` began."""
+    with Path(path).open("a") as f:
+        f.write(json.dumps(record) + "\n")
+
+
 def write_json(path: Path, data: object) -> None:
     """Strict JSON (no NaN or Infinity), written atomically: a run stopped mid-write keeps the old file."""
     tmp = path.with_name(path.name + ".tmp")

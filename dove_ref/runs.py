@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import signal
 import sys
 import time
@@ -35,6 +34,7 @@ from dove_ref.config import Config
 from dove_ref.flags import add_config_flags, positive_int
 from dove_ref.maps import plane_maps
 from dove_ref.run_files import (
+    append_record,
     check_run_dir,
     clear_run,
     first_reward_episode,
@@ -197,8 +197,7 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
 
     def on_episode(record: dict) -> None:
         records.append(record)
-        with metrics_path.open("a") as f:
-            f.write(json.dumps(record) + "\n")
+        append_record(metrics_path, record)
         if task.plane is not None:
             np.savez(out / "maps" / f"ep{record['episode']:03d}.npz", **plane_maps(agent, task.plane))
         save_checkpoint(agent, checkpoint_path, task=task.name)
