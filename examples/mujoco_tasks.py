@@ -22,5 +22,6 @@ if __name__ == "__main__":
         sys.exit(0)
     if len(sys.argv) < 2 or sys.argv[1] not in MUJOCO_TASKS:
         given = f"unknown task {sys.argv[1]!r}" if len(sys.argv) > 1 else "a task is needed"
-        sys.exit(f"{usage}\nmujoco_tasks.py: error: {given}; expected one of {', '.join(MUJOCO_TASKS)}")
+        print(f"{usage}\nmujoco_tasks.py: error: {given}; expected one of {', '.join(MUJOCO_TASKS)}", file=sys.stderr)
+        sys.exit(2)  # a usage error, as argparse's
     main(TASKS[sys.argv[1]], sys.argv[2:])

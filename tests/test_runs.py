@@ -152,7 +152,7 @@ def test_the_mujoco_example_prints_its_usage_without_mujoco():
     helped = subprocess.run([sys.executable, script, "--help"], capture_output=True, text=True)
     assert helped.returncode == 0 and "reacher_mujoco" in helped.stdout and "TASK --help" in helped.stdout
     wrong = subprocess.run([sys.executable, script, "pendulum"], capture_output=True, text=True)
-    assert wrong.returncode == 1 and wrong.stderr.startswith("usage: python examples/mujoco_tasks.py")
+    assert wrong.returncode == 2 and wrong.stderr.startswith("usage: python examples/mujoco_tasks.py")
     assert "mujoco_tasks.py: error: unknown task 'pendulum'; expected one of reacher_mujoco, " in wrong.stderr
 
 
