@@ -15,6 +15,7 @@ dtype). Needs `pip install torch`; torch is not a dependency of dove-ref.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -110,12 +111,21 @@ def _key_order(key: str) -> tuple[int, int, str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Check CASES, and each golden file in argv (`python -m dove_ref.oracle golden DIR` writes them) against the
     outputs stored in it; print the table, return 1 if any key is off by more than RTOL."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("golden", nargs="*", type=Path,
+                        help="golden files (.npz) to check against their stored outputs, besides the random cases")
+    files = parser.parse_args(argv).golden
     checks = []  # (name, what it is, case, expected outputs)
     for kwargs in CASES:
         case = oracle.random_case(**kwargs)
         sizes = ", ".join(f"{k}={v}" for k, v in kwargs.items() if k != "seed")
         checks.append((f"case {kwargs['seed']}", sizes, case, oracle.evaluate(case)))
-    checks += [(Path(path).stem, f"{path}, its stored outputs", *oracle_files.load(path)) for path in argv or []]
+    for path in files:
+        try:
+            checks.append((path.stem, f"{path}, its stored outputs", *oracle_files.load(path)))
+        except (OSError, ValueError) as err:  # a usage error, before torch runs a case
+            parser.error(f"{path}: cannot be read as a golden file ({err})")
     table: dict[str, dict[str, float]] = {}
     failures = []
     for name, what, case, expected in checks:

@@ -892,6 +892,21 @@ def test_torch_implementation_agrees(capsys):
     assert all(f"{path.stem}: {path}, its stored outputs" in printed for path in golden) and len(golden) == 4
 
 
+def test_torch_oracle_takes_help_and_refuses_an_unreadable_file(tmp_path, capsys):
+    # it read "--help" as a golden file's path and stopped on a FileNotFoundError
+    pytest.importorskip("torch", reason="torch is not installed: examples/torch_oracle.py needs it")
+    script = load_example("torch_oracle")
+    with pytest.raises(SystemExit) as helped:
+        script.main(["--help"])
+    assert helped.value.code == 0 and "golden files (.npz)" in capsys.readouterr().out
+    (tmp_path / "text.npz").write_text("not an archive")
+    for path in (tmp_path / "missing.npz", tmp_path / "text.npz"):
+        with pytest.raises(SystemExit) as refused:
+            script.main([str(path)])
+        assert refused.value.code == 2
+        assert f"{path}: cannot be read as a golden file" in capsys.readouterr().err
+
+
 def test_golden_into_a_path_through_a_file_is_a_usage_error(tmp_path, capsys):
     (tmp_path / "f").write_text("")
     for directory in (tmp_path / "f", tmp_path / "f" / "golden"):
