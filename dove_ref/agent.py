@@ -33,6 +33,8 @@ from dove_ref.checks import (
     check_int,
     check_loss,
     check_same_box,
+    env_observation,
+    env_step_values,
     observation_bounds,
     observation_scale,
 )
@@ -150,28 +152,30 @@ class DOVE:
         """Run one episode with the current policy and add its transitions to memory.
 
         Returns return, steps, goal_steps (steps with info["in_goal"]) and the episode mean of every
-        numeric info entry named in `info_keys` (as "mean_<key>").
+        numeric info entry named in `info_keys` (as "mean_<key>"). An env's bad output (a NaN reward, an
+        observation of another shape, a missing info entry) raises EnvDataError and adds nothing to memory.
         """
         limit = self.config.N or getattr(getattr(env, "spec", None), "max_episode_steps", None)
         if limit is None:
             raise ValueError("the env has no max_episode_steps; set Config.N to bound an episode")
         seed = int(self.reset_rng.integers(2**31))
         obs, _ = env.reset(seed=seed)
-        s = as_f64(obs, "observation from env.reset")
+        s = env_observation(obs, self.obs_scale.shape[0], f"episode {self.episode + 1}, env.reset")
         states, actions, next_states, rewards = [], [], [], []
         goal_steps = 0
         info_sums = dict.fromkeys(info_keys, 0.0)
         for t in range(limit):
             a = np.asarray(self.act(s), dtype=self.action_space.dtype)  # what the env is given
             obs, r, terminated, truncated, info = env.step(a)
-            s_next = as_f64(obs, "observation from env.step")
+            s_next, r, in_goal, values = env_step_values(obs, r, info, s.shape[0], info_keys,
+                                                         f"episode {self.episode + 1}, step {t + 1}")
             states.append(s)
             actions.append(a)
             next_states.append(s_next)
-            rewards.append(as_f64(r, "reward from env.step"))
-            goal_steps += bool(info.get("in_goal", False))
-            for key in info_keys:
-                info_sums[key] += float(info[key])
+            rewards.append(r)
+            goal_steps += in_goal
+            for key, value in zip(info_keys, values):
+                info_sums[key] += value
             s = s_next
             if on_progress is not None and (t + 1) % 50 == 0:
                 on_progress("collect", t + 1, limit)
@@ -254,15 +258,8 @@ class DOVE:
         return {"J": float(J), "sigma": float(sigma), "value_loss": float(v_loss), "explained_variance": ev,
                 "s0_at_bounds": at_bounds, "value_loop_gain": gain}
 
-    def train(
-        self,
-        env,
-        episodes: int | None = None,
-        *,
-        on_episode: Callable[[dict], None] | None = None,
-        on_progress: Progress | None = None,
-        info_keys: tuple[str, ...] = (),
-    ) -> list[dict]:
+    def train(self, env, episodes: int | None = None, *, on_episode: Callable[[dict], None] | None = None,
+              on_progress: Progress | None = None, info_keys: tuple[str, ...] = ()) -> list[dict]:
         """Run Algorithm 1 for `episodes` (default Config.K) more episodes; one record per episode.
 
         A record holds episode (1-based), return, steps, goal_steps, mean_<key> for `info_keys`,

@@ -2,7 +2,8 @@
 
 Everything that enters `dove_ref` from outside (environment observations, actions, rewards, user
 arrays) passes through `as_f64`, which casts to float64 and rejects NaN/inf with a message that says
-what was wrong. Bad input raises `ValueError`; a diverging computation raises `DivergenceError`.
+what was wrong. Bad input raises `ValueError` (`EnvDataError` if an env gives it mid-episode); a diverging
+computation raises `DivergenceError`.
 """
 
 from __future__ import annotations
@@ -14,6 +15,11 @@ from gymnasium import spaces
 class DivergenceError(FloatingPointError):
     """A training loss, objective or gradient became non-finite, or J grew past its bound; the run stops
     instead of logging NaNs or numbers of no meaning."""
+
+
+class EnvDataError(ValueError):
+    """An env gave what DOVE cannot learn from (a NaN reward, an observation of the wrong shape, a missing info
+    entry), in the middle of an episode: the run stops with this message and keeps the episodes before it."""
 
 
 def as_f64(x: object, name: str, shape: tuple[int | None, ...] | None = None) -> np.ndarray:
@@ -38,6 +44,34 @@ def as_f64(x: object, name: str, shape: tuple[int | None, ...] | None = None) ->
 
 
 _F64_MAX = float(np.finfo(np.float64).max)
+
+
+def env_observation(obs: object, n: int, where: str) -> np.ndarray:
+    """An observation from env.reset or env.step as float64 of shape (n,), or EnvDataError saying `where`."""
+    try:
+        return as_f64(obs, "observation", (n,))
+    except ValueError as err:
+        raise EnvDataError(f"{where}: {err}") from None
+
+
+def env_step_values(obs: object, reward: object, info: object, n: int, info_keys: tuple[str, ...],
+                    where: str) -> tuple[np.ndarray, np.ndarray, bool, list[float]]:
+    """One env.step's observation (as float64, shape (n,)), reward, info["in_goal"] (False if absent) and the
+    `info_keys` entries, or EnvDataError saying `where` (episode and step) and what was wrong."""
+    try:
+        s_next, r = env_observation(obs, n, "env.step"), as_f64(reward, "env.step: reward", ())
+        if not isinstance(info, dict):
+            raise ValueError(f"env.step: info: expected a dict, got {type(info).__name__}")
+        in_goal = info.get("in_goal", False)
+        if not (isinstance(in_goal, (bool, np.bool_)) or (is_int(in_goal) and in_goal in (0, 1))):
+            raise ValueError(f"env.step: info['in_goal']: expected a bool, got {in_goal!r:.40}")
+        missing = [key for key in info_keys if key not in info]
+        if missing:
+            raise ValueError(f"env.step: info: expected the task's info entries {missing}, got keys {sorted(info)}")
+        values = [float(as_f64(info[key], f"env.step: info[{key!r}]", ())) for key in info_keys]
+    except ValueError as err:  # an EnvDataError of env_observation's too
+        raise EnvDataError(f"{where}: {err}") from None
+    return s_next, r, bool(in_goal), values
 
 
 def beyond_float64(value: object) -> bool:
@@ -127,11 +161,11 @@ def check_bounded(value: float, bound: float, name: str, where: str, why: str) -
 
 
 def box_space(space: object, name: str) -> spaces.Box:
-    """Return `space` if it is a 1-d gymnasium Box, else raise ValueError."""
+    """Return `space` if it is a 1-d gymnasium Box of at least one dimension, else raise ValueError."""
     if not isinstance(space, spaces.Box):
         raise ValueError(f"{name}: DOVE needs a gymnasium.spaces.Box, got {type(space).__name__}")
-    if len(space.shape) != 1:
-        raise ValueError(f"{name}: expected a 1-d Box, got shape {space.shape}")
+    if len(space.shape) != 1 or space.shape[0] == 0:
+        raise ValueError(f"{name}: expected a 1-d Box of at least one dimension, got shape {space.shape}")
     return space
 
 

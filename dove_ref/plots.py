@@ -231,28 +231,34 @@ def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bo
     for summary in summaries:
         values = run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric)
         first = f" {summary['first_reward_episode'] or '-'} |" if goal else ""
-        per_episode = " ".join(f"{v:.3g}" for v in values) + (" (stopped: diverged)" if summary.get("stopped") else "")
-        rows.append(f"| {summary['variant']} | {summary['seed']} |{first} {per_episode} | "
-                    f"{_last_mean(values, last):.3g} | {summary['seconds']:.0f} |")
+        stopped = ["(stopped: diverged)"] if summary.get("stopped") else []
+        per_episode = " ".join([f"{v:.3g}" for v in values] + stopped)
+        rows.append(f"| {summary['variant']} | {summary['seed']} |{first} {per_episode or '-'} | "
+                    f"{_cell(_last_mean(values, last))} | {summary['seconds']:.0f} |")
     return "\n".join(rows)
 
 
 def variant_table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
     """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes, and its range
-    (all nan if a run of the variant stopped before its first episode ended)."""
+    ('-' if a run of the variant stopped before its first episode ended, as its own mean in `table`)."""
     tails: dict[str, list[float]] = {}
     for summary in summaries:
         values = run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric)
         tails.setdefault(summary["variant"], []).append(_last_mean(values, last))
     rows = [f"| variant | runs | {metric}, mean of the last {last} episodes over the runs | lowest | highest |",
             "|---|---|---|---|---|"]
-    rows += [f"| {variant} | {len(t)} | {np.mean(t):.3g} | {np.min(t):.3g} | {np.max(t):.3g} |"  # nan-propagating
-             for variant, t in tails.items()]
+    rows += [f"| {variant} | {len(t)} | " + " | ".join(_cell(f(t)) for f in (np.mean, np.min, np.max)) + " |"
+             for variant, t in tails.items()]  # nan-propagating: '-' if a run has no episode
     return "\n".join(rows)
 
 
 def _last_mean(values: list[float], last: int) -> float:
     return sum(values[-last:]) / len(values[-last:]) if values else float("nan")
+
+
+def _cell(value: float) -> str:
+    """A table's number, or '-' where there is none (nan: a run without a finished episode)."""
+    return "-" if np.isnan(value) else f"{value:.3g}"
 
 
 def main(argv: list[str] | None = None) -> None:

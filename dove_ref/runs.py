@@ -29,7 +29,7 @@ import numpy as np
 from dove_ref.agent import DOVE
 from dove_ref.blocks import set_threads
 from dove_ref.checkpoint import load_checkpoint, save_checkpoint
-from dove_ref.checks import DivergenceError
+from dove_ref.checks import DivergenceError, EnvDataError
 from dove_ref.config import Config
 from dove_ref.flags import add_config_flags, positive_int
 from dove_ref.maps import plane_maps
@@ -257,6 +257,13 @@ def exit_interrupted(how_to_go_on: str) -> NoReturn:
     raise SystemExit(130) from None
 
 
+def _how_to_go_on(out: Path) -> str:
+    """What the same command does next, for a run stopped mid-episode (by Ctrl-C or by its env)."""
+    if (out / "checkpoint.npz").exists():
+        return f": {out} keeps the episodes the run finished; the same command with --resume continues it"
+    return f" before the run saved a checkpoint: the same command with --overwrite starts it in {out} again"
+
+
 def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.ArgumentParser] = ()) -> dict:
     """Parse the command line and run; the body of every example script (it keeps freed memory in the
     process, see `keep_freed_memory`, and sets `blocks.set_threads` from --elementwise-threads). Bad flags,
@@ -282,10 +289,9 @@ def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.A
         summary = run(task, cfg, out, variant=args.variant, plot=args.plot, resume=args.resume,
                       overwrite=args.overwrite, quiet=args.quiet)
     except KeyboardInterrupt:  # Ctrl-C: the traceback would only say where in the episode it came
-        exit_interrupted(f": {out} keeps the episodes the run finished; the same command with --resume continues it"
-                         if (out / "checkpoint.npz").exists() else
-                         f" before the run saved a checkpoint: the same command with --overwrite starts it in {out} "
-                         "again")
+        exit_interrupted(_how_to_go_on(out))
+    except EnvDataError as err:  # the env's fault, not the code's: its message, not a traceback
+        raise SystemExit(f"# failed: {err}\n# stopped{_how_to_go_on(out)}") from None
     if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
         raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)
     if not args.quiet:

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from dove_ref.agent import record_keys
 from dove_ref.checkpoint import checkpoint_header
+from dove_ref.checks import EnvDataError
 from dove_ref.config import Config
 from dove_ref.flags import Once, parse_field, positive_int, seed_int
 from dove_ref.plots import table, variant_table
@@ -234,6 +235,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                           ray_address=args.ray)
     except KeyboardInterrupt:  # Ctrl-C; the local workers are terminated, Ray's tasks cancelled (workers.py)
         exit_interrupted(": each run keeps the episodes it finished; the same command again resumes them")
+    except EnvDataError as err:  # an env's bad output; the other runs are stopped as on Ctrl-C
+        raise SystemExit(f"# failed: {err}\n# stopped: each run keeps the episodes it finished") from None
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
             print(table(out, summaries, metric, goal=task.goal), flush=True)

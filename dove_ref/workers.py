@@ -19,6 +19,7 @@ from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from dove_ref.checks import EnvDataError
 from dove_ref.config import Config
 from dove_ref.runs import keep_freed_memory, run, variant_config
 from dove_ref.tasks import get_task
@@ -37,8 +38,11 @@ def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) 
     checkpoint if it has one, else started afresh, over what an unfinished first episode left (`plan`
     has checked the directory)."""
     resume = (Path(out) / "checkpoint.npz").exists()
-    return run(get_task(task_name), run_config(task_name, variant, seed, overrides), Path(out), variant=variant,
-               resume=resume, overwrite=not resume, quiet=True)
+    try:
+        return run(get_task(task_name), run_config(task_name, variant, seed, overrides), Path(out), variant=variant,
+                   resume=resume, overwrite=not resume, quiet=True)
+    except EnvDataError as err:  # which run it was, for the sweep's message
+        raise EnvDataError(f"{variant} seed {seed} ({out}): {err}") from None
 
 
 def _init_worker(parent: int) -> None:

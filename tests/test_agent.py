@@ -15,6 +15,7 @@ from dove_ref import DOVE, Config, DivergenceError
 from dove_ref import agent as agent_module
 from dove_ref.adam import adam_init, adam_step
 from dove_ref.checkpoint import agent_state
+from dove_ref.checks import EnvDataError
 from dove_ref.iteration import policy_value_step
 from dove_ref.memory import initial_states
 from dove_ref.mlp import predict, trainable_keys
@@ -172,7 +173,11 @@ def test_act_is_deterministic():
         (HOPPER_OBS, spaces.Discrete(2), r"action_space: DOVE needs a gymnasium.spaces.Box, got Discrete"),
         (HOPPER_OBS, spaces.MultiBinary(3), r"action_space: DOVE needs a gymnasium.spaces.Box"),
         ("not a space", HOPPER_ACT, r"observation_space: DOVE needs a gymnasium.spaces.Box, got str"),
-        (spaces.Box(-1.0, 1.0, (2, 2)), HOPPER_ACT, r"observation_space: expected a 1-d Box, got shape \(2, 2\)"),
+        (spaces.Box(-1.0, 1.0, (2, 2)), HOPPER_ACT, r"observation_space: expected a 1-d Box of at least one dimension, "
+         r"got shape \(2, 2\)"),
+        # an empty Box passed these checks and stopped in the networks' sizes check
+        (spaces.Box(-1.0, 1.0, (0,)), HOPPER_ACT, r"observation_space: expected a 1-d Box of at least one dimension"),
+        (HOPPER_OBS, spaces.Box(-1.0, 1.0, (0,)), r"action_space: expected a 1-d Box of at least one dimension"),
         (HOPPER_OBS, spaces.Box(-np.inf, np.inf, (3,)), r"action_space: expected finite bounds"),
         (HOPPER_OBS, HALF_INFINITE_ACT, r"action_space: expected finite"),
         (HOPPER_OBS, spaces.Box(0.0, 0.0, (1,)), r"action_space: expected finite bounds with high > low"),
@@ -245,7 +250,7 @@ def test_nan_rewards_from_the_env_are_rejected_before_training():
     env = pendulum()
     agent = DOVE(env.observation_space, env.action_space, TINY)
     before = {k: v.copy() for k, v in state_arrays(agent).items()}
-    with pytest.raises(ValueError, match=r"reward from env.step: expected finite values, found 1 NaN/inf"):
+    with pytest.raises(EnvDataError, match=r"episode 1, step 1: env.step: reward: expected finite values, found 1"):
         agent.train(RewardOverride(pendulum(), np.nan), episodes=1)
     assert len(agent.memory) == 0 and agent.episode == 0
     for key, value in state_arrays(agent).items():
@@ -260,9 +265,56 @@ def test_nan_observations_from_the_env_are_rejected():
             return np.full_like(obs, np.nan), r, te, tr, info
 
     agent = DOVE(pendulum().observation_space, pendulum().action_space, TINY)
-    with pytest.raises(ValueError, match=r"observation from env.step: expected finite values"):
+    with pytest.raises(EnvDataError, match=r"episode 1, step 1: env.step: observation: expected finite values"):
         agent.train(NaNObs(pendulum()), episodes=1)
     assert len(agent.memory) == 0
+
+
+class Altered(gym.Wrapper):
+    """The pendulum with one output of its `step_number`-th step (or its reset, step 0) replaced by `change`."""
+
+    def __init__(self, env, step_number, change):
+        super().__init__(env)
+        self.step_number, self.change, self.steps = step_number, change, 0
+
+    def reset(self, **kwargs):
+        self.steps = 0
+        obs, info = self.env.reset(**kwargs)
+        return (self.change((obs, 0.0, False, False, info))[0] if self.step_number == 0 else obs), info
+
+    def step(self, action):
+        self.steps += 1
+        out = self.env.step(action)
+        return self.change(out) if self.steps == self.step_number else out
+
+
+@pytest.mark.parametrize(
+    ("step_number", "change", "info_keys", "match"),
+    [
+        (0, lambda o: (np.zeros(4), *o[1:]), (), r"episode 1, env.reset: observation: expected shape \(3,\), got"),
+        (3, lambda o: (o[0][:2], *o[1:]), (), r"episode 1, step 3: env.step: observation: expected shape \(3,\)"),
+        (2, lambda o: (o[0], np.array([1.0, 2.0]), *o[2:]), (), r"step 2: env.step: reward: expected shape \(\), got"),
+        (2, lambda o: (o[0], None, *o[2:]), (), r"step 2: env.step: reward: expected a real numeric array, got None"),
+        (1, lambda o: (*o[:4], {"in_goal": "yes"}), (), r"step 1: env.step: info\['in_goal'\]: expected a bool"),
+        (1, lambda o: (*o[:4], {"in_goal": np.nan}), (), r"info\['in_goal'\]: expected a bool, got nan"),
+        (4, lambda o: o, ("height",), r"step 1: env.step: info: expected the task's info entries \['height'\]"),
+        (1, lambda o: (*o[:4], {"height": "tall"}), ("height",), r"step 1: env.step: info\['height'\]: expected a"),
+    ],
+)
+def test_an_envs_bad_output_stops_the_episode_naming_step_and_value(step_number, change, info_keys, match):
+    # a missing info key was a bare KeyError, a non-bool in_goal counted as a goal step, a reward of shape (2,)
+    # or an observation of another shape went on to memory's checks, which named neither the step nor the env
+    agent = DOVE(pendulum().observation_space, pendulum().action_space, TINY)
+    with pytest.raises(EnvDataError, match=match):
+        agent.collect(Altered(pendulum(), step_number, change), info_keys=info_keys)
+    assert len(agent.memory) == 0
+
+
+def test_in_goal_may_be_a_python_or_numpy_bool_or_0_or_1():
+    for flag in (True, np.bool_(True), 1, np.int64(1)):
+        agent = DOVE(pendulum().observation_space, pendulum().action_space, TINY)
+        record = agent.collect(Altered(pendulum(), 2, lambda o, flag=flag: (*o[:4], {"in_goal": flag})))
+        assert record["goal_steps"] == 1, flag
 
 
 def test_float32_max_observation_bounds_do_not_blow_up_the_initial_conditions():

@@ -18,6 +18,7 @@ from dove_ref.checkpoint import agent_state, load_checkpoint, save_checkpoint
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
 from dove_ref.runs import VARIANTS, default_run_dir, keep_freed_memory, main, outcome, run, variant_config
+from dove_ref.sweep import main as sweep_main
 from dove_ref.sweep import sweep
 from dove_ref.tasks import TASKS, Task, get_task
 
@@ -244,8 +245,29 @@ def test_a_diverging_run_stops_with_its_message_and_a_sweep_goes_on(tmp_path):
     summaries = sweep("sparse_pendulum", ["dve"], [0], tmp_path / "sweep", workers=1,
                       overrides={"K": 2, **TINY, "divergence_factor": 1e-12})
     assert summaries[0]["finished"] and summaries[0]["stopped"].startswith("policy objective J (eq. 6) = ")
-    assert "| dve | 0 | - |  (stopped: diverged) |" in table(tmp_path / "sweep", summaries, "return")
-    assert variant_table(tmp_path / "sweep", summaries, "return").endswith("| dve | 1 | nan | nan | nan |")
+    assert "| dve | 0 | - | (stopped: diverged) | - |" in table(tmp_path / "sweep", summaries, "return")
+    assert variant_table(tmp_path / "sweep", summaries, "return").endswith("| dve | 1 | - | - | - |")
+
+
+def test_an_env_that_fails_mid_run_stops_the_run_script_and_the_sweep_with_its_message(tmp_path, capsys):
+    # they ended in a traceback (the sweep's in three chained ones) that a user had to read for the message
+    from tests.bad_env import ENV_ID
+
+    task = dataclasses.replace(get_task(ENV_ID), config=Config(K=3, **TINY))
+    with pytest.raises(SystemExit) as stopped:
+        main(task, ["--out", str(tmp_path / "run"), "--quiet"])
+    lines = str(stopped.value.code).splitlines()
+    assert lines[0] == "# failed: episode 2, step 1: env.step: reward: expected finite values, found 1 NaN/inf " \
+        "(first at index (): nan)"
+    assert lines[1] == f"# stopped: {tmp_path / 'run'} keeps the episodes the run finished; the same command " \
+        "with --resume continues it"
+    assert [r["episode"] for r in records(tmp_path / "run")] == [1]
+    with pytest.raises(SystemExit) as failed:
+        sweep_main([ENV_ID, "--variants", "dve", "--seeds", "0", "--episodes", "2", "--workers", "1",
+                    "--out", str(tmp_path / "sweep"), "--set",
+                    *(f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}" for k, v in TINY.items())])
+    assert str(failed.value.code).startswith(f"# failed: dve seed 0 ({tmp_path / 'sweep' / 'dve-seed0'}): "
+                                             "episode 2, step 1: env.step: reward: expected finite values")
 
 
 def test_elementwise_threads_give_the_same_run_bit_for_bit(tmp_path, capsys):

@@ -59,7 +59,10 @@ def test_a_sweep_equals_its_runs_started_alone_and_skips_finished_runs(tmp_path,
     for seed, text in ((0, (tmp_path / "sweep" / "dve-seed0" / "metrics.jsonl").read_text()), (1, "")):
         (mixed / f"dve-seed{seed}").mkdir(parents=True)
         (mixed / f"dve-seed{seed}" / "metrics.jsonl").write_text(text)
-    assert variant_table(mixed, summaries[2:], "return").endswith("| dve | 2 | nan | nan | nan |")
+    assert variant_table(mixed, summaries[2:], "return").endswith("| dve | 2 | - | - | - |")
+    stopped = dict(summaries[3], stopped="diverged")  # and in the run's own row, no nan either
+    row = table(mixed, [stopped], "return", goal=False).splitlines()[2]
+    assert row.startswith("| dve | 1 | (stopped: diverged) | - | ")
     with pytest.raises(ValueError, match="metric 'no_such_key' is not in the records"):
         table(tmp_path / "sweep", summaries, "no_such_key")
 
