@@ -19,6 +19,7 @@ import dataclasses
 
 import numpy as np
 
+from dove_ref.checks import EnvDataError, env_step_values
 from dove_ref.flags import Once, parse_optional_int, positive_int, seed_int
 from dove_ref.tasks import TASKS, get_task
 
@@ -59,7 +60,9 @@ def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "ra
                 action = hold_pose(obs).astype(env.action_space.dtype)
             else:
                 action = env.action_space.sample() if policy == "random" else centre
-            obs, r, terminated, truncated, _ = env.step(action)
+            obs, r, terminated, truncated, info = env.step(action)
+            r = env_step_values(obs, r, info, env.observation_space.shape[0], (),  # not a NaN mean: EnvDataError
+                                f"seed {seed}, episode {episode + 1}, step {steps + 1}")[1]
             total, steps = total + float(r), steps + 1
             done = terminated or truncated or steps == N
         returns.append(total)
@@ -85,7 +88,10 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as error:
         parser.error(str(error))
     for seed in args.seeds:
-        returns = np.array(baseline_returns(args.task, args.episodes, seed, args.policy, args.N))
+        try:
+            returns = np.array(baseline_returns(args.task, args.episodes, seed, args.policy, args.N))
+        except EnvDataError as err:
+            raise SystemExit(f"# failed: {err}") from None
         tail = returns[-max(1, len(returns) // 10):]
         print(f"task={args.task} policy={args.policy} seed={seed} episodes={len(returns)} "
               f"mean_return={returns.mean():.3f} mean_return_last_tenth={tail.mean():.3f}", flush=True)

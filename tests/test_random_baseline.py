@@ -40,3 +40,12 @@ def test_seeds_do_not_share_their_episodes_start_states():
     baseline = load_example("random_baseline")
     second_of_seed_0 = baseline.baseline_returns("hopper", 2, 0, "still")[1]
     assert second_of_seed_0 != baseline.baseline_returns("hopper", 1, 1, "still")[0]
+
+
+def test_an_env_with_a_nan_reward_stops_the_baseline_with_its_message():
+    # it printed mean_return=nan and exited 0
+    from tests.bad_env import ENV_ID
+
+    baseline = load_example("random_baseline")
+    with pytest.raises(SystemExit, match=r"^# failed: seed 0, episode 2, step 1: env.step: reward: expected finite"):
+        baseline.main([ENV_ID, "--episodes", "3"])
