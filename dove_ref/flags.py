@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from collections.abc import Callable
+from pathlib import Path
 
 from dove_ref.config import Config, field_docs
 from dove_ref.mlp import ACTIVATIONS
@@ -110,6 +111,13 @@ def seed_int(text: str) -> int:
     if value is None:
         raise argparse.ArgumentTypeError(f"expected a seed, an integer >= 0, got {text!r}")
     return value
+
+
+def directory(text: str) -> Path:
+    """A directory to write (--out): not '', which would mean the current directory, the repository's own."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a directory, got {text!r} (give '.' for the current one)")
+    return Path(text)
 
 
 def flag_type(name: str) -> Callable[[str], object]:

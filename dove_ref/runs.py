@@ -31,7 +31,7 @@ from dove_ref.blocks import set_threads
 from dove_ref.checkpoint import load_checkpoint, save_checkpoint
 from dove_ref.checks import DivergenceError, EnvDataError
 from dove_ref.config import Config
-from dove_ref.flags import add_config_flags, positive_int
+from dove_ref.flags import add_config_flags, directory, positive_int
 from dove_ref.maps import plane_maps
 from dove_ref.run_files import (
     append_record,
@@ -73,7 +73,7 @@ def build_parser(task: Task, parents: Sequence[argparse.ArgumentParser] = ()) ->
     parser.add_argument("--episodes", type=positive_int, dest="K", metavar="K", default=argparse.SUPPRESS,
                         help=f"episodes to run (Config.K; default {task.config.K}); with --resume, the episodes the "
                              f"run goes on to, also without this flag ({task.config.K})")
-    parser.add_argument("--out", type=Path,
+    parser.add_argument("--out", type=directory,
                         help="run directory (default runs/<task>-<variant>[-beta<b>][-M<M>]-seed<seed>: the name "
                              "holds beta and M only where they differ from the variant's and no other flag, so a "
                              "run there with other flags is refused; see --resume and --overwrite)")

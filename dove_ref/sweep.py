@@ -27,7 +27,7 @@ from dove_ref.agent import record_keys
 from dove_ref.checkpoint import checkpoint_header
 from dove_ref.checks import EnvDataError
 from dove_ref.config import Config
-from dove_ref.flags import Once, parse_field, positive_int, seed_int
+from dove_ref.flags import Once, directory, parse_field, positive_int, seed_int
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import (
     config_differences,
@@ -197,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "overrides is refused, naming the fields")
     parser.add_argument("--workers", type=positive_int, help="parallel processes, >= 1 (default: all cores)")
     parser.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('auto', 'local' or host:port)")
-    parser.add_argument("--out", type=Path, help="sweep directory (default runs/sweep-<task>)")
+    parser.add_argument("--out", type=directory, help="sweep directory (default runs/sweep-<task>)")
     parser.add_argument("--metric", nargs="+", action=Once,
                         help="record keys to tabulate (and plot) per run, e.g. mean_healthy for the hopper "
                              "(default: return and goal_steps for a task with a goal region; return and the task's "

@@ -41,7 +41,7 @@ from dove_envs import sparse_mountain_car as car
 import dove_ref.rollout
 from dove_ref.checkpoint import save_checkpoint
 from dove_ref.checks import DivergenceError
-from dove_ref.flags import Once, positive_int
+from dove_ref.flags import Once, directory, positive_int
 from dove_ref.mlp import Params
 from dove_ref.run_files import make_dir, read_records, write_records
 from dove_ref.runs import format_record
@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", nargs="*", action=Once, default=[], metavar="FIELD=VALUE",
                         help="Config changes, as examples/sweep.py's --set, e.g. unperturbed_fraction=1.0 B=100")
     parser.add_argument("--learned", action="store_true", help="keep the agent's learned models (plain DOVE)")
-    parser.add_argument("--out", type=Path, help="directory to save the continued agent's checkpoint.npz and "
+    parser.add_argument("--out", type=directory, help="directory to save the continued agent's checkpoint.npz and "
                                                   "metrics.jsonl in (the run's records and the new episodes')")
     args = parser.parse_args(argv)
     if args.out is not None and args.out.resolve() == args.run.resolve():

@@ -338,6 +338,16 @@ def test_an_out_that_cannot_be_made_is_an_error_before_any_training(tmp_path, ca
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
+@pytest.mark.parametrize("out", ["", " "])
+def test_an_empty_out_is_a_usage_error_not_the_current_directory(out, tmp_path, monkeypatch, capsys):
+    # Path("") is "."; run from the repository, it wrote the run's files into the repository's root
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as refused:
+        main(tiny_task(), ["--out", out, "--quiet"])
+    assert refused.value.code == 2 and list(tmp_path.iterdir()) == []
+    assert f"--out: expected a directory, got {out!r} (give '.' for the current one)" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(("damage", "message"), [
     (lambda d: (d / "metrics.jsonl").write_text('{"episode": 1}\n{"episode": 2, "ret\n'),
      r"metrics.jsonl, line 2: expected one JSON record per line"),

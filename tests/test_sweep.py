@@ -349,6 +349,14 @@ def test_a_sweep_out_that_cannot_be_made_is_an_error_before_any_worker_starts(tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
+def test_a_sweep_out_of_an_empty_name_is_a_usage_error(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as refused:
+        main(["sparse_pendulum", "--out", ""])
+    assert refused.value.code == 2 and "argument --out: expected a directory, got ''" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize(("flags", "message"), [
     (["--set", "T=2"], "--set given twice; give all its values after one --set"),  # SET is one --set already
     (["--seeds", "1", "--seeds", "2"], "--seeds given twice"),
