@@ -94,6 +94,13 @@ def at_least(minimum: int) -> Callable[[str], int]:
     return read
 
 
+def json_file(text: str) -> str:
+    """--json's FILE, checked before the benchmark runs for minutes, not when it writes at the end."""
+    if not text.strip() or os.path.isdir(text) or not os.path.isdir(os.path.dirname(text) or "."):
+        raise argparse.ArgumentTypeError(f"expected a file's path in an existing directory, got {text!r}")
+    return text
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -104,7 +111,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="peak and step: alternate NumPy's repetitions and PyTorch's this many times, and pool "
                         "each library's times (>= 1, default 1), so that on a shared machine both sample the same "
                         "stretch of time")
-    p.add_argument("--json", metavar="FILE", default=None, help="also write the results as JSON to FILE")
+    p.add_argument("--json", metavar="FILE", type=json_file, default=None,
+                   help="also write the results as JSON to FILE (its directory must exist)")
     p.add_argument("--no-torch", action="store_true", help="skip the PyTorch comparison even if torch is importable")
     p.add_argument("--threads", type=at_least(1), default=None, metavar="N",
                    help="BLAS threads for NumPy (OPENBLAS/OMP/MKL_NUM_THREADS, set before NumPy is imported) and "

@@ -104,6 +104,18 @@ def test_a_count_out_of_range_is_an_argparse_error_naming_the_flag(flag, value, 
     assert args.threads == 1 and args.warmup == 0 and bench.parse_args([]).threads is None  # None: BLAS's default
 
 
+def test_a_json_file_that_cannot_be_written_is_refused_before_the_benchmark_runs(tmp_path, capsys):
+    # it was opened only after every part had run (minutes on a full run), and '' wrote nothing without a word
+    bench = load_benchmark()
+    (tmp_path / "file").write_text("")
+    for path in (str(tmp_path / "no_dir" / "b.json"), str(tmp_path), "", str(tmp_path / "file" / "b.json")):
+        with pytest.raises(SystemExit) as exit_:
+            bench.parse_args(["--json", path])
+        assert exit_.value.code == 2
+        assert f"--json: expected a file's path in an existing directory, got {path!r}" in capsys.readouterr().err
+    assert bench.parse_args(["--json", str(tmp_path / "b.json")]).json == str(tmp_path / "b.json")
+
+
 def test_the_command_line_is_checked_before_numpy_is_imported():
     """Run as a script, a bad --threads stops at argparse before NumPy is imported (so before any timing): the
     readers cannot come from dove_ref, which imports NumPy, and BLAS reads the thread variables only then."""
