@@ -122,7 +122,12 @@ def load_car_run(run_dir: Path) -> tuple[DOVE, list[int]]:
     records = read_records(run_dir)[: agent.episode]
     if not records:
         raise ValueError(not_a_car_run)
-    return agent, [record["steps"] for record in records]
+    steps = [record.get("steps") for record in records]
+    # the episodes are cut out of memory by these counts: a wrong one would give another episode's steps
+    if not all(isinstance(n, int) and n >= 1 for n in steps) or sum(steps) != len(agent.memory):
+        raise ValueError(f"{run_dir}: metrics.jsonl's steps per episode {steps} do not add up to the checkpoint's "
+                         f"{len(agent.memory)} transitions; expected the records of that run")
+    return agent, steps
 
 
 def episodes(agent: DOVE, steps: list[int]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -142,7 +147,8 @@ def goal_stretch(in_goal: np.ndarray) -> tuple[int, int]:
 def policy_returns(agent: DOVE, states: np.ndarray, tol: float = 1e-3) -> np.ndarray:
     """The agent's policy's discounted return in the env (N,) from each of `states` (N, 2), to gamma^t < tol."""
     gamma, ret = agent.config.gamma, np.zeros(len(states))
-    for t in range(int(np.ceil(np.log(tol) / np.log(gamma)))):
+    horizon = 1 if gamma == 0 else max(1, int(np.ceil(np.log(tol) / np.log(gamma))))  # gamma 0: the first reward
+    for t in range(horizon):
         action = agent.act(states)
         ret += gamma**t * car.reward(states, action)
         states = car.dynamics(states, action)
@@ -165,7 +171,9 @@ def value_check(agent: DOVE, max_push: int = 60, every: int = 2) -> dict[str, fl
     v, ret, r = (np.concatenate(x) for x in (values, returns, reward_sums))
     real, seen = r + gamma**T * ret, r + gamma**T * v
     left, right = 0, k.size  # k = j = 0: one push for all T steps, left in the first block, right in the second
-    return {"corr_value_return": float(np.corrcoef(v, ret)[0, 1]), "mean_value": float(v.mean()),
+    # nan where V or the return is the same at every state: no correlation to speak of (and no NumPy warning)
+    corr = float(np.corrcoef(v, ret)[0, 1]) if v.std() > 0 and ret.std() > 0 else float("nan")
+    return {"corr_value_return": corr, "mean_value": float(v.mean()),
             "mean_return": float(ret.mean()), "value_pick_real": float(real[np.argmax(seen)]),
             "best_real": float(real.max()), "push_left_value": float(seen[left]),
             "push_right_value": float(seen[right]), "push_left_real": float(real[left]),

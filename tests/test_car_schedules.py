@@ -201,3 +201,24 @@ def test_a_metrics_line_past_the_checkpoint_is_not_read_as_an_episode(car_run, t
         f.write(json.dumps(extra) + "\n")
     agent, steps = load_schedules().load_car_run(tmp_path / "run")
     assert steps == [record["steps"] for record in records(car_run)] and len(steps) == agent.episode == 3
+
+
+@pytest.mark.parametrize("steps", [None, 0, "x", 5, -3, 9999])
+def test_steps_per_episode_that_do_not_add_up_to_the_memory_are_refused(car_run, tmp_path, capsys, steps):
+    # a missing or non-integer count was a traceback, and a wrong one cut another episode's steps out of memory
+    shutil.copytree(car_run, tmp_path / "run")
+    rows = records(car_run)
+    rows[0] = {k: v for k, v in rows[0].items() if k != "steps"} if steps is None else {**rows[0], "steps": steps}
+    (tmp_path / "run" / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    with pytest.raises(SystemExit):
+        load_schedules().main([str(tmp_path / "run")])
+    assert "metrics.jsonl's steps per episode" in capsys.readouterr().err
+
+
+def test_policy_returns_at_gamma_0_are_the_first_reward():
+    # the horizon log(tol) / log(gamma) was 0 steps at gamma 0: every return 0, whatever the reward
+    pump = SimpleNamespace(config=Config(gamma=0.0), act=lambda s: np.full((len(s), 1), 1.0))
+    start = np.array([[START_POSITION, 0.0], [0.5, 0.0]])
+    expected = load_schedules().car.reward(start, pump.act(start))
+    np.testing.assert_array_equal(load_schedules().policy_returns(pump, start), expected)
+    assert expected[1] > 0 > expected[0]
