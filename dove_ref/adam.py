@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dove_ref.checks import check_finite, check_number
+from dove_ref.checks import check_finite, check_int, check_number
 
 
 class AdamState(NamedTuple):
@@ -46,16 +46,31 @@ def adam_step(
     eps: float = 1e-8,
 ) -> tuple[dict[str, np.ndarray], AdamState]:
     """One Adam step that descends `grads`. Returns new params and state; the inputs are not changed.
-    A gradient of another shape than its parameter, or holding NaN or inf, raises ValueError."""
+    ValueError for a gradient that is not float64, holds NaN or inf, or has no parameter and moments of its shape,
+    and for a state with a negative step or a negative second moment."""
     check_number(lr, "adam lr", 0.0, np.inf, open_low=True, open_high=True)
     check_number(beta1, "adam beta1", 0.0, 1.0, open_high=True)
     check_number(beta2, "adam beta2", 0.0, 1.0, open_high=True)
     check_number(eps, "adam eps", 0.0, np.inf, open_low=True, open_high=True)
+    check_int(state.step, "adam_step: state.step (steps already taken)", 0)  # t <= 0 divides by 1 - beta^t <= 0
     for k, g in grads.items():  # a broadcasting gradient would silently reshape its parameter
-        if k not in state.m or getattr(g, "shape", None) != getattr(params.get(k), "shape", ()):
+        if k in params and (k not in state.m or k not in state.v):
+            raise ValueError(f"adam_step: gradient {k!r} has no Adam moments: {k!r} is not among the state's keys "
+                             f"{sorted(state.m)}; expected gradients of the keys given to adam_init only")
+        if k not in params or getattr(g, "shape", None) != params[k].shape:
             raise ValueError(f"adam_step: gradient {k!r} of shape {getattr(g, 'shape', None)} does not match a "
                              f"trainable parameter (shape {getattr(params.get(k), 'shape', None)})")
+        if getattr(g, "dtype", None) != np.float64:  # complex would make its parameter complex; object fails in NumPy
+            raise ValueError(f"adam_step: gradient {k!r}: expected float64, got {getattr(g, 'dtype', None)}")
+        for name, moment in (("m", state.m[k]), ("v", state.v[k])):
+            if getattr(moment, "shape", None) != g.shape:
+                raise ValueError(f"adam_step: state.{name}[{k!r}]: expected the parameter's shape {g.shape}, got "
+                                 f"{getattr(moment, 'shape', type(moment).__name__)}")
         check_finite(g, f"adam_step: gradient {k!r}")  # one NaN would turn its parameter and both moments NaN
+        lowest = np.min(state.v[k], initial=0.0)  # one pass, as check_finite's: sqrt of a negative v_hat is NaN
+        if not lowest >= 0.0:
+            raise ValueError(f"adam_step: state.v[{k!r}]: expected second moments >= 0 (they average squared "
+                             f"gradients), got {float(lowest)!r}")
     t = state.step + 1
     new_params = dict(params)
     m, v = dict(state.m), dict(state.v)

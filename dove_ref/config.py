@@ -13,6 +13,7 @@ per episode. The number of initial states in one batch is `batch_size`; array sh
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -226,10 +227,13 @@ class Config:
     def from_dict(cls, data: dict) -> Config:
         """Inverse of `to_dict`; also reads the bare Infinity of older files (Python's json reads it as a
         float). Unknown keys raise ValueError."""
+        if not isinstance(data, Mapping):  # a list's entries would be read as field names
+            raise ValueError(f"Config.from_dict: expected a mapping of field names to values (as to_dict gives), got "
+                             f"{type(data).__name__} {data!r:.60}")
         fields = {f.name: f.type for f in dataclasses.fields(cls)}
         unknown = set(data) - set(fields)
         if unknown:
-            raise ValueError(f"Config: unknown fields {sorted(unknown)}")
+            raise ValueError(f"Config: unknown fields {sorted(unknown, key=str)}")  # key: names of mixed types too
 
         def typed(k: str, v: object) -> object:
             if fields[k] == "float" and v in ("inf", "-inf"):

@@ -18,10 +18,10 @@ from typing import NamedTuple
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_step
-from dove_ref.checks import as_f64, check_gradients, check_int, check_loss, check_rng
+from dove_ref.checks import DivergenceError, as_f64, check_gradients, check_int, check_loss, check_rng
 from dove_ref.memory import Memory
 from dove_ref.mlp import MLPCache, Params, backward, forward, input_backward, param_backward, predict
-from dove_ref.normalizer import fit_normalizer
+from dove_ref.normalizer import ScaleOverflowError, fit_normalizer
 
 
 class ModelStepCache(NamedTuple):
@@ -78,6 +78,8 @@ def model_loss(
     """Eq. (1) and its gradient. Per-particle batches: s (M, b, n), a (M, b, m), s_next (M, b, n), r (M, b)."""
     s = as_f64(s, "model_loss s", (None, None, None))
     M, b, n = s.shape
+    if b == 0:  # a mean over no transitions is NaN
+        raise ValueError(f"model_loss s: expected a batch (M, b, n) of b >= 1 transitions per particle, got {s.shape}")
     s_next = as_f64(s_next, "model_loss s_next", (M, b, n))
     a, r = as_f64(a, "model_loss a", (M, b, None)), as_f64(r, "model_loss r", (M, b))
     x = np.concatenate([s, a], axis=-1)
@@ -125,7 +127,11 @@ def fit_model(
     """Train every particle on eq. (1) for `steps` minibatch Adam steps. Returns losses (steps,)."""
     if len(member_rngs) != model["W0"].shape[0]:  # one stream per particle
         raise ValueError(f"fit_model: expected {model['W0'].shape[0]} member_rngs, got {len(member_rngs)}")
-    model = refit_normalizers(model, memory, input_floor, target_floor)
+    try:
+        model = refit_normalizers(model, memory, input_floor, target_floor)
+    except ScaleOverflowError as err:  # finite data (rewards of 1e308) whose squares overflow: no loss is finite
+        raise DivergenceError(f"model loss (eq. 1): the normalisation of its data overflows before model step 0 "
+                              f"({err}); stopping the run") from err
     batch = min(batch_size, len(memory))
     # each particle its own batch order, from its own stream (section 5.1)
     idx = np.stack([minibatch_indices(rng, len(memory), steps, batch) for rng in member_rngs], axis=1)

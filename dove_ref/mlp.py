@@ -113,10 +113,13 @@ def _scaling(x: np.ndarray | None, default: float, size: int, name: str, *, posi
     return arr
 
 
-def _check_input(params: Params, x: np.ndarray) -> None:
+def _check_f64(x: np.ndarray, name: str) -> None:
     if not isinstance(x, np.ndarray) or x.dtype != np.float64:  # float64 inside; as_f64 casts at the boundary
-        raise ValueError(f"mlp input: expected a float64 NumPy array, got {type(x).__name__} "
-                         f"{getattr(x, 'dtype', '')}")
+        raise ValueError(f"{name}: expected a float64 NumPy array, got {type(x).__name__} {getattr(x, 'dtype', '')}")
+
+
+def _check_input(params: Params, x: np.ndarray) -> None:
+    _check_f64(x, "mlp input")
     W0 = params["W0"]
     if x.shape[-1:] != W0.shape[-2:-1]:
         raise ValueError(f"mlp input: expected last axis of size {W0.shape[-2]}, got shape {x.shape}")
@@ -186,6 +189,7 @@ def _backward(
     if getattr(dy, "shape", None) != cache.out.shape:  # a broadcasting dy would give wrong gradients silently
         raise ValueError(f"mlp backward: expected dy of the output's shape {cache.out.shape}, got "
                          f"{getattr(dy, 'shape', type(dy).__name__)}")
+    _check_f64(dy, "mlp backward dy")  # as forward's x: a complex dy would give complex gradients silently
     hidden_name, output_name = activation_names(params)
     k = n_layers(params) - 1
     grads: Params = {}

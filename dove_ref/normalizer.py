@@ -14,18 +14,37 @@ import numpy as np
 from dove_ref.checks import as_f64
 
 
+class ScaleOverflowError(ValueError):
+    """Finite data whose mean or std overflows float64 (deviations beyond ~1e154): `ensemble.fit_model` stops
+    a run on it as a divergence, since no loss over that data can be finite."""
+
+
 def fit_normalizer(data: np.ndarray, floor: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and floored population std over the leading axis of `data` (D, d) -> ((d,), (d,))."""
+    """Mean and floored population std over the leading axis of `data` (D, d) -> ((d,), (d,)); ScaleOverflowError
+    (a ValueError) if float64 cannot hold them."""
     data = as_f64(data, "fit_normalizer data")
     if data.ndim != 2 or data.shape[0] == 0:
         raise ValueError(f"fit_normalizer: expected a non-empty (D, d) array, got shape {data.shape}")
-    floor = np.asarray(floor, dtype=np.float64)
-    if floor.shape not in ((), data.shape[1:]):
-        raise ValueError(f"fit_normalizer: expected a floor of shape () or {data.shape[1:]}, got {floor.shape}")
-    floor = np.broadcast_to(floor, data.shape[1:])
-    if not np.all((floor > 0) & (floor < np.inf)):  # also rejects NaN
-        raise ValueError(f"fit_normalizer: expected finite std floors > 0, got {floor}")
-    return data.mean(axis=0), np.maximum(data.std(axis=0), floor)
+    try:  # NumPy's own message would not name the argument
+        floors = None if floor is None or np.iscomplexobj(floor) else np.asarray(floor, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        floors = None
+    if floors is None:
+        raise ValueError(f"fit_normalizer floor: expected a real number or array of std floors, got {floor!r:.60}")
+    if floors.shape not in ((), data.shape[1:]):
+        raise ValueError(f"fit_normalizer: expected a floor of shape () or {data.shape[1:]}, got {floors.shape}")
+    floors = np.broadcast_to(floors, data.shape[1:])
+    if not np.all((floors > 0) & (floors < np.inf)):  # also rejects NaN
+        raise ValueError(f"fit_normalizer: expected finite std floors > 0, got {floors}")
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below, naming its dimension
+        mean, std = data.mean(axis=0), data.std(axis=0)
+    bad = ~(np.isfinite(mean) & np.isfinite(std))
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise ScaleOverflowError(f"fit_normalizer data: the scale of dimension {j} overflows float64 (mean {mean[j]}, "
+                                 f"std {std[j]}); expected data whose mean and std float64 holds (|x - mean| below "
+                                 "~1e154)")
+    return mean, np.maximum(std, floors)
 
 
 def normalize_forward(x: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:

@@ -159,15 +159,14 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
     W_last = policy.get(f"W{_layers(policy) - 1}")
     m = np.shape(W_last)[-1] if W_last is not None and np.ndim(W_last) == 2 else None
     M = np.shape(model["W0"])[0] if np.ndim(model.get("W0")) == 3 else None
-    dims = {
-        "policy": (n, m, None),
-        "model": (None if n is None or m is None else n + m, None if n is None else n + 1, M),
-        "value": (n, 1, None),
-    }
+    model_in, model_out = None if n is None or m is None else n + m, None if n is None else n + 1
+    dims = {"policy": (n, m, None), "model": (model_in, model_out, M), "value": (n, 1, None)}
     for net, (d_in, d_out, members) in dims.items():
         problems += _check_net(net_params(case, net), net, d_in, d_out, members)
 
     b = np.shape(case["batch/s"])[1] if np.ndim(case.get("batch/s")) == 3 else None
+    if b == 0:  # L_model, a mean over no transitions, would be NaN
+        problems.append(f"batch/s: expected shape (M, b, n) with b >= 1, got {np.shape(case['batch/s'])}")
     for key, tail, names in (("batch/s", (n,), "M, b, n"), ("batch/a", (m,), "M, b, m"),
                              ("batch/s_next", (n,), "M, b, n"), ("batch/r", (), "M, b")):
         if key in case and not _fits(np.shape(case[key]), (M, b, *tail)):
@@ -236,9 +235,10 @@ def random_case(
     value outputs are identity. The Adam state is on the policy's keys: parameters = the policy's, with
     random gradient, moments and step >= 1.
     """
-    for name, value in (("n", n), ("m", m), ("M", M), ("B", B), ("T", T), ("batch", batch)):
-        if not is_int(value) or value < 1:
-            raise ValueError(f"random_case: expected {name} to be an integer >= 1, got {value!r}")
+    for name, value, low in (("seed", seed, 0), ("n", n, 1), ("m", m, 1), ("M", M, 1), ("B", B, 1), ("T", T, 1),
+                             ("batch", batch, 1)):
+        if not is_int(value) or value < low:
+            raise ValueError(f"random_case: expected {name} to be an integer >= {low}, got {value!r}")
     for name, widths in (("hidden", hidden), ("policy_hidden", policy_hidden), ("model_hidden", model_hidden),
                          ("value_hidden", value_hidden)):
         if widths is not None and not (isinstance(widths, tuple) and all(is_int(w) and w >= 1 for w in widths)):
@@ -248,11 +248,9 @@ def random_case(
     def network(sizes: tuple[int, ...], act: str, out_act: str, members: int | None,
                 out_mean_scale: float, out_std_range: tuple[float, float]) -> Params:
         d_in, d_out = sizes[0], sizes[-1]
-        params = init_mlp(
-            rng, sizes, hidden_activation=act, output_activation=out_act, members=members,
-            in_mean=rng.normal(0.0, 1.0, d_in), in_std=rng.uniform(0.5, 2.0, d_in),
-            out_mean=rng.normal(0.0, out_mean_scale, d_out), out_std=rng.uniform(*out_std_range, d_out),
-        )
+        params = init_mlp(rng, sizes, hidden_activation=act, output_activation=out_act, members=members,
+                          in_mean=rng.normal(0.0, 1.0, d_in), in_std=rng.uniform(0.5, 2.0, d_in),
+                          out_mean=rng.normal(0.0, out_mean_scale, d_out), out_std=rng.uniform(*out_std_range, d_out))
         for i in range(len(sizes) - 1):  # init_mlp's biases are 0: make them show
             params[f"b{i}"] = rng.normal(0.0, 0.3, params[f"b{i}"].shape)
         return params

@@ -32,8 +32,17 @@ class Discrepancy(NamedTuple):
     actual: object
 
 
+def _check_mappings(expected: object, actual: object, where: str) -> None:
+    # a list or None would fail as every key missing, or in a TypeError of `in`: name the argument instead
+    for name, arg in (("expected", expected), ("actual", actual)):
+        if not isinstance(arg, Mapping):
+            raise ValueError(f"{where} {name}: expected a mapping of output keys to arrays (a dict, or an np.load of "
+                             f"an .npz), got {type(arg).__name__}")
+
+
 def discrepancies(expected: Mapping[str, np.ndarray], actual: Mapping[str, object]) -> dict[str, Discrepancy]:
     """Per key present in both with equal shape and dtype: the worst entry (see `compare` for the metric)."""
+    _check_mappings(expected, actual, "discrepancies")
     rows = {}
     for key, exp in expected.items():
         if key not in actual:
@@ -89,8 +98,9 @@ def compare(
     matched exactly: the same infinity, and NaN matches NaN; NaN or inf where a number is expected fails.
     The message is a table of the worst entry of each failing key, worst first, followed by missing keys
     and shape and dtype mismatches by name. Keys of `actual` not in `expected` are ignored. ValueError unless
-    rtol and atol are finite numbers >= 0.
+    rtol and atol are finite numbers >= 0, and unless both arguments are mappings.
     """
+    _check_mappings(expected, actual, "compare")
     for name, tol in (("rtol", rtol), ("atol", atol)):  # a NaN or negative one would fail every key, even equal ones
         if not (is_real(tol) and 0.0 <= tol < np.inf):
             raise ValueError(f"compare: expected {name} to be a finite number >= 0, got {tol!r}")

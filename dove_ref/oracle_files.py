@@ -13,8 +13,9 @@ from __future__ import annotations
 import argparse
 import sys
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -95,9 +96,20 @@ def load(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]
 
 
 # --- command line --------------------------------------------------------------------------------------
+_R = TypeVar("_R")
+
+
+def _opened(path: str, what: str, read: Callable[[str], _R]) -> _R:
+    # missing, a directory, no permission: say which file, and what it was to be, not only the OS's errno
+    try:
+        return read(path)
+    except OSError as err:
+        raise ValueError(f"{path}: cannot be read as {what} ({err.strerror or err})") from err
+
+
 def _load_expected(path: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     # a file without expected/* outputs would compare nothing and pass: refuse it like a wrong format_version
-    case, expected = load(path)
+    case, expected = _opened(path, "an oracle case file", load)
     if not expected:
         raise ValueError(f"{path}: no {EXPECTED_PREFIX}* keys, nothing to compare; write it with export")
     return case, expected
@@ -143,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "check":
         try:
             _, expected = _load_expected(args.case)
-            theirs = load_npz(args.theirs)
+            theirs = _opened(args.theirs, "an .npz of output keys", load_npz)
             if any(key.startswith(EXPECTED_PREFIX) for key in theirs):
                 raise ValueError(f"{args.theirs} holds {EXPECTED_PREFIX}* keys: an exported case, not an "
                                  "implementation's outputs; expected a file of the output keys (eta, mu, ...)")

@@ -69,8 +69,9 @@ def explained_variance(v: np.ndarray, target: np.ndarray, std_floor: float) -> f
     CleanRL's PPO logs it for its critic.
     """
     v, target = as_f64(v, "explained_variance v"), as_f64(target, "explained_variance target")
-    if v.shape != target.shape or v.ndim != 1:
-        raise ValueError(f"explained_variance: expected v and target of one shape (B,), got {v.shape}, {target.shape}")
+    if v.shape != target.shape or v.ndim != 1 or v.size == 0:  # no targets have no variance: NaN
+        raise ValueError(f"explained_variance: expected v and target of one shape (B,) with B >= 1, got {v.shape}, "
+                         f"{target.shape}")
     std = max(float(target.std()), check_number(std_floor, "explained_variance std_floor", 0.0, open_low=True))
     return 1.0 - float(np.var(target - v)) / std**2
 
