@@ -236,7 +236,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     except KeyboardInterrupt:  # Ctrl-C; the local workers are terminated, Ray's tasks cancelled (workers.py)
         exit_interrupted(": each run keeps the episodes it finished; the same command again resumes them")
     except EnvDataError as err:  # an env's bad output; the other runs are stopped as on Ctrl-C
-        raise SystemExit(f"# failed: {err}\n# stopped: each run keeps the episodes it finished") from None
+        message = getattr(err, "cause", err)  # Ray's error holds the run's own, without the remote traceback
+        raise SystemExit(f"# failed: {message}\n# stopped: each run keeps the episodes it finished") from None
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
             print(table(out, summaries, metric, goal=task.goal), flush=True)

@@ -113,6 +113,19 @@ def test_a_sweep_on_ray_yields_each_run_as_it_ends_and_cancels_the_rest_when_one
     assert not Path(c).exists()
 
 
+def test_an_env_failing_mid_run_on_ray_stops_the_sweep_with_the_runs_message_alone(tmp_path, capsys):
+    # Ray's error carries the remote traceback in its text: the sweep prints the run's own message
+    pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[ray]')")
+    from tests.bad_env import ENV_ID
+
+    with pytest.raises(SystemExit) as failed:
+        main([ENV_ID, "--variants", "dve", "--seeds", "0", "--episodes", "2", "--ray", "local", "--out",
+              str(tmp_path), *SET])
+    assert str(failed.value.code) == (f"# failed: dve seed 0 ({tmp_path / 'dve-seed0'}): episode 2, step 1: env.step: "
+                                      "reward: expected finite values, found 1 NaN/inf (first at index (): nan)\n"
+                                      "# stopped: each run keeps the episodes it finished")
+
+
 def _children(pid: int) -> list[int]:
     path = Path(f"/proc/{pid}/task/{pid}/children")
     return [int(c) for c in path.read_text().split()] if path.exists() else []
