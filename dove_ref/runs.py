@@ -290,8 +290,9 @@ def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.A
                       overwrite=args.overwrite, quiet=args.quiet)
     except KeyboardInterrupt:  # Ctrl-C: the traceback would only say where in the episode it came
         exit_interrupted(_how_to_go_on(out))
-    except EnvDataError as err:  # the env's fault, not the code's: its message, not a traceback
-        raise SystemExit(f"# failed: {err}\n# stopped{_how_to_go_on(out)}") from None
+    except (EnvDataError, MemoryError) as err:  # the env's or the sizes' fault, not the code's: no traceback
+        what = "out of memory: " if isinstance(err, MemoryError) else ""
+        raise SystemExit(f"# failed: {what}{err}\n# stopped{_how_to_go_on(out)}") from None
     if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
         raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)
     if not args.quiet:

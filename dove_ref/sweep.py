@@ -235,9 +235,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
                           ray_address=args.ray)
     except KeyboardInterrupt:  # Ctrl-C; the local workers are terminated, Ray's tasks cancelled (workers.py)
         exit_interrupted(": each run keeps the episodes it finished; the same command again resumes them")
-    except EnvDataError as err:  # an env's bad output; the other runs are stopped as on Ctrl-C
+    except (EnvDataError, MemoryError) as err:  # an env's bad output or sizes too large; the rest stop as on Ctrl-C
         message = getattr(err, "cause", err)  # Ray's error holds the run's own, without the remote traceback
-        raise SystemExit(f"# failed: {message}\n# stopped: each run keeps the episodes it finished") from None
+        what = "out of memory: " if isinstance(err, MemoryError) else ""
+        raise SystemExit(f"# failed: {what}{message}\n# stopped: each run keeps the episodes it finished") from None
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
             print(table(out, summaries, metric, goal=task.goal), flush=True)

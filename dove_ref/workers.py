@@ -41,8 +41,9 @@ def run_one(task_name: str, variant: str, seed: int, overrides: dict, out: str) 
     try:
         return run(get_task(task_name), run_config(task_name, variant, seed, overrides), Path(out), variant=variant,
                    resume=resume, overwrite=not resume, quiet=True)
-    except EnvDataError as err:  # which run it was, for the sweep's message
-        raise EnvDataError(f"{variant} seed {seed} ({out}): {err}") from None
+    except (EnvDataError, MemoryError) as err:  # which run it was, for the sweep's message
+        kind = EnvDataError if isinstance(err, EnvDataError) else MemoryError  # not NumPy's, which takes more
+        raise kind(f"{variant} seed {seed} ({out}): {err}") from None
 
 
 def _init_worker(parent: int) -> None:

@@ -338,6 +338,22 @@ def test_an_out_that_cannot_be_made_is_an_error_before_any_training(tmp_path, ca
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
+def test_a_run_out_of_memory_stops_with_numpys_message_and_names_the_run_in_a_sweep(tmp_path, monkeypatch):
+    # a size too large for the machine (--batch_size 1e11) ended in a traceback; here improve stands in for it
+    from dove_ref import workers
+
+    def too_large(self, on_progress=None):
+        raise MemoryError("Unable to allocate 745. GiB for an array with shape (100000000000,) and data type int64")
+
+    monkeypatch.setattr(DOVE, "improve", too_large)
+    with pytest.raises(SystemExit) as stopped:
+        main(tiny_task(), ["--out", str(tmp_path / "run"), "--quiet"])
+    assert str(stopped.value.code).startswith("# failed: out of memory: Unable to allocate 745. GiB for an array")
+    assert "# stopped before the run saved a checkpoint: the same command with --overwrite" in str(stopped.value.code)
+    with pytest.raises(MemoryError, match=rf"^dve seed 0 \({re.escape(str(tmp_path / 'sweep'))}\): Unable to allocate"):
+        workers.run_one("sparse_pendulum", "dve", 0, {"K": 1, **TINY}, str(tmp_path / "sweep"))
+
+
 @pytest.mark.parametrize("out", ["", " "])
 def test_an_empty_out_is_a_usage_error_not_the_current_directory(out, tmp_path, monkeypatch, capsys):
     # Path("") is "."; run from the repository, it wrote the run's files into the repository's root
