@@ -47,7 +47,7 @@ def adam_step(
 ) -> tuple[dict[str, np.ndarray], AdamState]:
     """One Adam step that descends `grads`. Returns new params and state; the inputs are not changed.
     ValueError for a gradient that is not float64, holds NaN or inf, or has no parameter and moments of its shape,
-    and for a state with a negative step or a negative second moment."""
+    and for a state with a negative step or a negative or NaN second moment."""
     check_number(lr, "adam lr", 0.0, np.inf, open_low=True, open_high=True)
     check_number(beta1, "adam beta1", 0.0, 1.0, open_high=True)
     check_number(beta2, "adam beta2", 0.0, 1.0, open_high=True)

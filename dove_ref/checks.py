@@ -28,12 +28,13 @@ def as_f64(x: object, name: str, shape: tuple[int | None, ...] | None = None) ->
     `shape` may contain None for "any size" on that axis. This is the package's float64 boundary:
     env observations are float32, everything inside `dove_ref` is float64.
     """
-    if x is None or np.iscomplexobj(x):  # NumPy would make None a NaN and drop imaginary parts
-        raise ValueError(f"{name}: expected a real numeric array, got {type(x).__name__} {x!r:.80}")
-    try:
-        arr = np.asarray(x, dtype=np.float64)
+    try:  # iscomplexobj converts too: a ragged list fails there
+        complex_or_none = x is None or np.iscomplexobj(x)  # NumPy would make None a NaN and drop imaginary parts
+        arr = None if complex_or_none else np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError, OverflowError) as err:
         raise ValueError(f"{name}: expected a numeric array, got {type(x).__name__}") from err
+    if arr is None:
+        raise ValueError(f"{name}: expected a real numeric array, got {type(x).__name__} {x!r:.80}")
     if shape is not None:
         ok = arr.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, arr.shape))
         if not ok:
@@ -67,7 +68,8 @@ def env_step_values(obs: object, reward: object, info: object, n: int, info_keys
             raise ValueError(f"env.step: info['in_goal']: expected a bool, got {in_goal!r:.40}")
         missing = [key for key in info_keys if key not in info]
         if missing:
-            raise ValueError(f"env.step: info: expected the task's info entries {missing}, got keys {sorted(info)}")
+            raise ValueError(f"env.step: info: expected the task's info entries {missing}, got keys "
+                             f"{sorted(info, key=str)}")
         values = [float(as_f64(info[key], f"env.step: info[{key!r}]", ())) for key in info_keys]
     except ValueError as err:  # an EnvDataError of env_observation's too
         raise EnvDataError(f"{where}: {err}") from None

@@ -25,16 +25,11 @@ def fit_normalizer(data: np.ndarray, floor: np.ndarray | float) -> tuple[np.ndar
     data = as_f64(data, "fit_normalizer data")
     if data.ndim != 2 or data.shape[0] == 0:
         raise ValueError(f"fit_normalizer: expected a non-empty (D, d) array, got shape {data.shape}")
-    try:  # NumPy's own message would not name the argument
-        floors = None if floor is None or np.iscomplexobj(floor) else np.asarray(floor, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        floors = None
-    if floors is None:
-        raise ValueError(f"fit_normalizer floor: expected a real number or array of std floors, got {floor!r:.60}")
+    floors = as_f64(floor, "fit_normalizer floor")  # a number, or one per dimension; finite
     if floors.shape not in ((), data.shape[1:]):
         raise ValueError(f"fit_normalizer: expected a floor of shape () or {data.shape[1:]}, got {floors.shape}")
     floors = np.broadcast_to(floors, data.shape[1:])
-    if not np.all((floors > 0) & (floors < np.inf)):  # also rejects NaN
+    if not np.all(floors > 0):
         raise ValueError(f"fit_normalizer: expected finite std floors > 0, got {floors}")
     with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below, naming its dimension
         mean, std = data.mean(axis=0), data.std(axis=0)
@@ -42,8 +37,8 @@ def fit_normalizer(data: np.ndarray, floor: np.ndarray | float) -> tuple[np.ndar
     if bad.any():
         j = int(np.argmax(bad))
         raise ScaleOverflowError(f"fit_normalizer data: the scale of dimension {j} overflows float64 (mean {mean[j]}, "
-                                 f"std {std[j]}); expected data whose mean and std float64 holds (|x - mean| below "
-                                 "~1e154)")
+                                 f"std {std[j]}); expected data whose mean and std float64 holds (|x| below ~1e308, "
+                                 "|x - mean| below ~1e154)")
     return mean, np.maximum(std, floors)
 
 

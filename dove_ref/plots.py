@@ -257,7 +257,7 @@ def _last_mean(values: list[float], last: int) -> float:
 
 
 def _cell(value: float) -> str:
-    """A table's number, or '-' where there is none (nan: a run without a finished episode)."""
+    """A table's number, or '-' for nan (no number: a run without a finished episode, or a nan metric)."""
     return "-" if np.isnan(value) else f"{value:.3g}"
 
 

@@ -50,11 +50,7 @@ from dove_ref.tasks import Task
 __all__ = ["VARIANTS", "build_parser", "check_variants", "config_from_args", "keep_freed_memory", "main", "run",
            "run_metric"]
 
-VARIANTS: dict[str, dict[str, object]] = {
-    "dove": {},
-    "dve": {"beta": 0.0},
-    "single": {"M": 1, "beta": 0.0},
-}
+VARIANTS: dict[str, dict[str, object]] = {"dove": {}, "dve": {"beta": 0.0}, "single": {"M": 1, "beta": 0.0}}
 """The paper's comparisons: DOVE; DVE, the same ensemble with a greedy value (beta = 0, Figure 2); and
 a single particle with a greedy value (Appendix C)."""
 
@@ -64,10 +60,9 @@ def build_parser(task: Task, parents: Sequence[argparse.ArgumentParser] = ()) ->
     --elementwise-threads, every Config field (flags.add_config_flags), and the flags of `parents` (a script's
     own, such as hopper.py's --reward: listed in --help, parsed and not used here)."""
     # a short usage line: argparse's own lists every Config field (about 40 lines) above each usage error
+    usage = "%(prog)s [--variant V] [--seed S] [--episodes K] [--out DIR] [--resume] [--plot] [--FIELD VALUE ...] "
     parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.", parents=list(parents),
-                                     usage="%(prog)s [--variant V] "
-                                     "[--seed S] [--episodes K] [--out DIR] [--resume] [--plot] [--FIELD VALUE ...] "
-                                     "(--help lists every flag)")
+                                     usage=usage + "(--help lists every flag)")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove",
                         help="dove (M particles, beta > 0), dve (beta = 0) or single (M = 1, beta = 0)")
     parser.add_argument("--episodes", type=positive_int, dest="K", metavar="K", default=argparse.SUPPRESS,
@@ -153,12 +148,10 @@ def summarize(task: Task, variant: str, cfg: Config, records: list[dict], second
     None), returns, goal_steps, the seconds of every session of the run, and `stopped`: None, or the
     DivergenceError that ended the run (a stopped run counts as finished: run again, it would diverge again,
     bit for bit)."""
-    return {
-        "task": task.name, "env_id": task.env_id, "goal": task.goal, "variant": variant, "seed": cfg.seed,
-        "episodes": len(records), "first_reward_episode": first_reward_episode(records),
-        "returns": [r["return"] for r in records], "goal_steps": [r["goal_steps"] for r in records], "seconds": seconds,
-        "finished": len(records) >= cfg.K or stopped is not None, "stopped": stopped,
-    }
+    return {"task": task.name, "env_id": task.env_id, "goal": task.goal, "variant": variant, "seed": cfg.seed,
+            "episodes": len(records), "first_reward_episode": first_reward_episode(records),
+            "returns": [r["return"] for r in records], "goal_steps": [r["goal_steps"] for r in records],
+            "seconds": seconds, "finished": len(records) >= cfg.K or stopped is not None, "stopped": stopped}
 
 
 def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool = False,
@@ -229,14 +222,11 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
 
 
 def keep_freed_memory() -> bool:
-    """Ask glibc (mallopt) to keep freed memory in this process instead of returning it to the OS, for
-    the process's lifetime; False where that is not possible (not glibc). Process-wide, so only the
-    owner of a process calls it: `main` (every example) and the workers of a local sweep do, the
-    library on import does not. Same numbers, less time: a policy step allocates its rollout's caches
-    afresh (up to 1.5 GB at the benchmark's humanoid size), and memory returned to the OS is zeroed
-    by the kernel when faulted in again, which cost 20-40% of a step here (see the README's Benchmark).
-    The same as MALLOC_MMAP_THRESHOLD_=33554432 MALLOC_TRIM_THRESHOLD_=2147483647
-    MALLOC_TOP_PAD_=1073741824 in the environment."""
+    """Ask glibc (mallopt) to keep freed memory in this process for its lifetime, instead of returning it to
+    the OS, which zeroes it when faulted in again: 20-40% of a step here, whose rollout caches are allocated
+    afresh (README, Benchmark). False where not glibc. Process-wide, so only a process's owner calls it: `main`
+    and a local sweep's workers do, the library on import does not. The same as MALLOC_MMAP_THRESHOLD_=33554432
+    MALLOC_TRIM_THRESHOLD_=2147483647 MALLOC_TOP_PAD_=1073741824 in the environment."""
     import ctypes
     import ctypes.util
 
@@ -250,18 +240,28 @@ def keep_freed_memory() -> bool:
 
 
 def exit_interrupted(how_to_go_on: str) -> NoReturn:
-    """Exit a command stopped by Ctrl-C with status 130 and one line, `# interrupted` + how_to_go_on, on stderr
-    (the run script's and the sweep's)."""
+    """Exit after Ctrl-C (the run script's and the sweep's): status 130, `# interrupted` + how_to_go_on on stderr."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # exiting: a second Ctrl-C would only add a traceback
     print(f"\n# interrupted{how_to_go_on}", file=sys.stderr, flush=True)
     raise SystemExit(130) from None
 
 
 def _how_to_go_on(out: Path) -> str:
-    """What the same command does next, for a run stopped mid-episode (by Ctrl-C or by its env)."""
+    """What the same command does next, for a run stopped mid-episode by Ctrl-C."""
     if (out / "checkpoint.npz").exists():
         return f": {out} keeps the episodes the run finished; the same command with --resume continues it"
     return f" before the run saved a checkpoint: the same command with --overwrite starts it in {out} again"
+
+
+def failed(err: EnvDataError | MemoryError, *, sweep: bool = False) -> str:
+    """The lines of a run (or sweep) stopped by its env's output or the machine's memory. The same command
+    fails again: a resumed run keeps its Config and replays the failed episode from the same RNG states."""
+    memory = isinstance(err, MemoryError)
+    then = (f"the same sizes run out again; smaller ones need {'another --out' if sweep else '--overwrite'}" if memory
+            else "once the env is mended, the same command " + ("resumes the runs" if sweep else "with --resume runs "
+                                                                "the failed episode again (--overwrite if the first)"))
+    # Ray's error holds the run's own as its cause, without the remote traceback
+    return f"# failed: {'out of memory: ' if memory else ''}{getattr(err, 'cause', err)}\n# stopped: {then}"
 
 
 def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.ArgumentParser] = ()) -> dict:
@@ -291,8 +291,7 @@ def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.A
     except KeyboardInterrupt:  # Ctrl-C: the traceback would only say where in the episode it came
         exit_interrupted(_how_to_go_on(out))
     except (EnvDataError, MemoryError) as err:  # the env's or the sizes' fault, not the code's: no traceback
-        what = "out of memory: " if isinstance(err, MemoryError) else ""
-        raise SystemExit(f"# failed: {what}{err}\n# stopped{_how_to_go_on(out)}") from None
+        raise SystemExit(failed(err)) from None
     if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
         raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)
     if not args.quiet:

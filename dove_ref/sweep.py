@@ -39,7 +39,7 @@ from dove_ref.run_files import (
     sweep_run_dir,
     write_json,
 )
-from dove_ref.runs import VARIANTS, check_variants, exit_interrupted, outcome
+from dove_ref.runs import VARIANTS, check_variants, exit_interrupted, failed, outcome
 from dove_ref.tasks import TASKS, Task, get_task
 from dove_ref.workers import require_ray, run_config, run_local, run_on_ray
 
@@ -236,9 +236,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     except KeyboardInterrupt:  # Ctrl-C; the local workers are terminated, Ray's tasks cancelled (workers.py)
         exit_interrupted(": each run keeps the episodes it finished; the same command again resumes them")
     except (EnvDataError, MemoryError) as err:  # an env's bad output or sizes too large; the rest stop as on Ctrl-C
-        message = getattr(err, "cause", err)  # Ray's error holds the run's own, without the remote traceback
-        what = "out of memory: " if isinstance(err, MemoryError) else ""
-        raise SystemExit(f"# failed: {what}{message}\n# stopped: each run keeps the episodes it finished") from None
+        raise SystemExit(failed(err, sweep=True)) from None
     try:  # runs of an older version may lack a key that check_metrics knows; their files are kept either way
         for metric in args.metric:
             print(table(out, summaries, metric, goal=task.goal), flush=True)

@@ -136,8 +136,10 @@ def test_adam_step_rejects_mismatched_gradients_and_bad_constants(grads, kw, mat
 
 
 def test_normaliser_and_initial_states_reject_nan_floors_and_scales():
-    with pytest.raises(ValueError, match="expected finite std floors > 0"):
+    with pytest.raises(ValueError, match="fit_normalizer floor: expected finite values"):
         normalizer.fit_normalizer(np.ones((3, 2)), np.nan)
+    with pytest.raises(ValueError, match="expected finite std floors > 0"):
+        normalizer.fit_normalizer(np.ones((3, 2)), 0.0)
     with pytest.raises(ValueError, match="fit_normalizer data: expected finite values"):
         normalizer.fit_normalizer(np.array([[np.nan], [1.0]]), 0.1)
     mem = memory.Memory.empty(2, 1).add(np.zeros((3, 2)), np.zeros((3, 1)), np.ones((3, 2)), np.zeros(3))
@@ -438,7 +440,7 @@ def test_fit_normalizer_refuses_data_whose_scale_overflows(data, match):
 
 @pytest.mark.parametrize("floor", ["a", None, 1 + 1j, [[1.0], "x"]])
 def test_fit_normalizer_names_a_floor_that_is_no_number(floor):
-    with pytest.raises(ValueError, match=r"fit_normalizer floor: expected a real number or array of std floors"):
+    with pytest.raises(ValueError, match=r"fit_normalizer floor: expected a (real )?numeric array, got"):
         normalizer.fit_normalizer(np.ones((3, 1)), floor)
 
 

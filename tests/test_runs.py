@@ -259,8 +259,8 @@ def test_an_env_that_fails_mid_run_stops_the_run_script_and_the_sweep_with_its_m
     lines = str(stopped.value.code).splitlines()
     assert lines[0] == "# failed: episode 2, step 1: env.step: reward: expected finite values, found 1 NaN/inf " \
         "(first at index (): nan)"
-    assert lines[1] == f"# stopped: {tmp_path / 'run'} keeps the episodes the run finished; the same command " \
-        "with --resume continues it"
+    assert lines[1] == "# stopped: once the env is mended, the same command with --resume runs the failed episode " \
+        "again (--overwrite if the first)"
     assert [r["episode"] for r in records(tmp_path / "run")] == [1]
     with pytest.raises(SystemExit) as failed:
         sweep_main([ENV_ID, "--variants", "dve", "--seeds", "0", "--episodes", "2", "--workers", "1",
@@ -339,7 +339,7 @@ def test_an_out_that_cannot_be_made_is_an_error_before_any_training(tmp_path, ca
 
 
 def test_a_run_out_of_memory_stops_with_numpys_message_and_names_the_run_in_a_sweep(tmp_path, monkeypatch):
-    # a size too large for the machine (--batch_size 1e11) ended in a traceback; here improve stands in for it
+    # a size too large for the machine (--batch_size 100000000000) ended in a traceback; here improve stands in for it
     from dove_ref import workers
 
     def too_large(self, on_progress=None):
@@ -349,7 +349,7 @@ def test_a_run_out_of_memory_stops_with_numpys_message_and_names_the_run_in_a_sw
     with pytest.raises(SystemExit) as stopped:
         main(tiny_task(), ["--out", str(tmp_path / "run"), "--quiet"])
     assert str(stopped.value.code).startswith("# failed: out of memory: Unable to allocate 745. GiB for an array")
-    assert "# stopped before the run saved a checkpoint: the same command with --overwrite" in str(stopped.value.code)
+    assert str(stopped.value.code).endswith("\n# stopped: the same sizes run out again; smaller ones need --overwrite")
     with pytest.raises(MemoryError, match=rf"^dve seed 0 \({re.escape(str(tmp_path / 'sweep'))}\): Unable to allocate"):
         workers.run_one("sparse_pendulum", "dve", 0, {"K": 1, **TINY}, str(tmp_path / "sweep"))
 

@@ -123,7 +123,7 @@ def test_an_env_failing_mid_run_on_ray_stops_the_sweep_with_the_runs_message_alo
               str(tmp_path), *SET])
     assert str(failed.value.code) == (f"# failed: dve seed 0 ({tmp_path / 'dve-seed0'}): episode 2, step 1: env.step: "
                                       "reward: expected finite values, found 1 NaN/inf (first at index (): nan)\n"
-                                      "# stopped: each run keeps the episodes it finished")
+                                      "# stopped: once the env is mended, the same command resumes the runs")
 
 
 def _children(pid: int) -> list[int]:
