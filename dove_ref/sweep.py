@@ -118,7 +118,12 @@ def sweep(task_name: str, variants: list[str], seeds: list[int], out: Path, *, o
     """Run every (variant, seed) as `plan` says; return all their summaries, in (variant, seed) order
     (also written to OUT/summary.json, which `plots.plot_sweep` draws)."""
     overrides = overrides or {}
-    jobs = plan(task_name, variants, seeds, out, overrides)
+    return run_jobs(task_name, plan(task_name, variants, seeds, out, overrides), out, overrides, workers, ray_address)
+
+
+def run_jobs(task_name: str, jobs: list[tuple[str, int, Path, str]], out: Path, overrides: dict, workers: int | None,
+             ray_address: str | None) -> list[dict]:
+    """`sweep` of the jobs that `plan` gave (the command line plans first, to refuse a bad sweep as a usage error)."""
     make_dir(out)
     labels = {"run": "to run", "resume": "to resume", "skip": "finished, skipped"}
     for v, s, d, status in jobs:
@@ -218,7 +223,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             overrides["K"] = args.episodes
         if args.metric is None:
             args.metric = default_metrics(task)
-        plan(args.task, args.variants, args.seeds, out, overrides)  # sweep() plans again; this is for the message
+        jobs = plan(args.task, args.variants, args.seeds, out, overrides)
         check_metrics(args.task, args.metric)
         task.check_env(run_config(args.task, args.variants[0], args.seeds[0], overrides))
         if args.ray is not None:
@@ -231,8 +236,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     except (ValueError, ImportError) as err:
         parser.error(str(err))
     try:
-        summaries = sweep(args.task, args.variants, args.seeds, out, overrides=overrides, workers=args.workers,
-                          ray_address=args.ray)
+        summaries = run_jobs(args.task, jobs, out, overrides, args.workers, args.ray)
     except KeyboardInterrupt:  # Ctrl-C; the local workers are terminated, Ray's tasks cancelled (workers.py)
         exit_interrupted(": each run keeps the episodes it finished; the same command again resumes them")
     except (EnvDataError, MemoryError) as err:  # an env's bad output or sizes too large; the rest stop as on Ctrl-C
