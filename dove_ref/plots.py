@@ -107,7 +107,7 @@ def plot_learning(records: list[dict], path: Path, title: str, goal: bool = True
     fig, axes = plt.subplots(1, 1 if second is None else 2, figsize=(4.5 if second is None else 9, 3.4),
                              squeeze=False)
     axes[0, 0].plot(episodes, [r["return"] for r in records], marker="o")
-    axes[0, 0].set(xlabel="episode", ylabel=METRIC_LABELS["return"], title="episodic return")
+    axes[0, 0].set(xlabel="episode", ylabel=METRIC_LABELS["return"], title="sum of rewards per episode")
     if second is not None:
         axes[0, 1].plot(episodes, [r[second] for r in records], marker="o", color="tab:green")
         panel = "goal steps" if second == "goal_steps" else f"{second.removeprefix('mean_')}, episode mean"
