@@ -289,6 +289,7 @@ def run_env(env_id: str, args) -> dict:
 
 
 def main(args: argparse.Namespace) -> dict:
+    import importlib.metadata
     import importlib.util
 
     results: dict = {"machine": machine_info(), "peak": None, "ufuncs": None, "step": [], "model": [], "env": [],
@@ -303,6 +304,8 @@ def main(args: argparse.Namespace) -> dict:
         else:
             threads = blas_threads(results["machine"]) if args.threads is None else args.threads
             torch_proc = TorchProcess(threads, args.keep_memory)
+            # known before any part runs, for the header of a run without the peak (which reads both from torch)
+            results["machine"].update(torch=importlib.metadata.version("torch"), torch_threads=threads)
     try:
         run_parts(args, results, torch_proc)
     finally:

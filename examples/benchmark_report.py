@@ -33,9 +33,14 @@ def machine_info() -> dict:
 
 
 def blas_threads(info: dict) -> int:
+    """NumPy's BLAS threads, for PyTorch's: threadpoolctl's count, else the thread variables BLAS reads (set by
+    --threads, or in the environment), else every core."""
     for lib in info.get("blas") or []:
         if lib["internal_api"] in ("openblas", "mkl", "blis") and lib["num_threads"] is not None:
             return int(lib["num_threads"])
+    for var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):  # without threadpoolctl
+        if os.environ.get(var, "").strip().isdigit() and int(os.environ[var]) >= 1:
+            return int(os.environ[var])
     return os.cpu_count() or 1
 
 

@@ -8,6 +8,7 @@ they are not needed) gives bit-for-bit the whole-array expressions that define i
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -296,3 +297,18 @@ def test_an_unknown_size_is_a_usage_error_naming_it():
                            "--sizes", "tiny", "tny"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stdout == ""
     assert "benchmark.py: error: --sizes: unknown tny; expected some of tiny" in done.stderr  # --smoke's sizes
+
+
+def test_pytorch_gets_numpys_thread_count_from_the_environment_without_threadpoolctl(monkeypatch):
+    # without threadpoolctl the machine's "blas" is None, and PyTorch got every core while OPENBLAS_NUM_THREADS=1
+    # held NumPy to one: a 1-thread NumPy against a 2-thread PyTorch
+    report = load_example("benchmark_report")
+    for var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+        monkeypatch.delenv(var, raising=False)
+    assert report.blas_threads({"blas": None}) == (os.cpu_count() or 1)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    assert report.blas_threads({"blas": None}) == 3
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")  # OpenBLAS reads it before OMP_NUM_THREADS
+    assert report.blas_threads({"blas": None}) == 1
+    blas = [{"internal_api": "openblas", "num_threads": 2}]  # threadpoolctl's count, where it is installed
+    assert report.blas_threads({"blas": blas}) == 2
