@@ -167,8 +167,13 @@ def _shared_limits(maps: list[dict[str, np.ndarray]], keys: list[str]) -> dict[s
 
 
 def _integer_episodes(ax) -> None:
+    """Integer episode ticks; the view of a run of one or two episodes is widened to hold two of them (matplotlib's
+    own, +-0.05 around one episode, has none and falls back to ticks like 0.96)."""
     from matplotlib.ticker import MaxNLocator
 
+    low, high = ax.get_xlim()
+    if high - low < 2:
+        ax.set_xlim((low + high) / 2 - 1, (low + high) / 2 + 1)
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
@@ -199,15 +204,20 @@ def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
         curves.setdefault(summary["variant"], []).append(run_metric(run_dir, metric))
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
-    for variant, runs in sorted(curves.items()):
+    stopped = {v: sum(bool(s.get("stopped")) for s in summaries if s["variant"] == v) for v in curves}
+    for (variant, runs), marker in zip(sorted(curves.items()), "osD^v<>"):  # markers: overlapping lines still show
         length = max(len(r) for r in runs)  # a run stopped early (diverged) leaves NaN after its last episode
         data = np.array([r + [np.nan] * (length - len(r)) for r in runs], dtype=np.float64)
         episodes = np.arange(1, length + 1)
+        shorter = sum(len(r) < length for r in runs)  # stopped, or a sweep not yet finished
+        notes = [f"{stopped[variant]} stopped on the divergence check"] if stopped[variant] else []
+        notes += [f"{shorter} shorter, averaged while they ran"] if shorter else []
+        label = f"{variant} ({len(runs)} seed{'s' if len(runs) > 1 else ''}" + "".join(f"; {n}" for n in notes) + ")"
+        if length == 0:  # every run stopped in its first episode: nothing to draw, but the legend says so
+            ax.plot([], [], marker=marker, label=label + ": no episode finished")
+            continue
         mean, std = np.nanmean(data, axis=0), np.nanstd(data, axis=0)  # every column has a run
-        shorter = sum(len(r) < length for r in runs)
-        label = f"{variant} ({len(runs)} seeds" + (f"; {shorter} stopped early, averaged while they ran)" if shorter
-                                                   else ")")
-        (line,) = ax.plot(episodes, mean, label=label)
+        (line,) = ax.plot(episodes, mean, marker=marker, markersize=3, label=label)
         ax.fill_between(episodes, mean - std, mean + std, alpha=0.25, color=line.get_color())
     task = summaries[0].get("task", sweep_dir.name)
     ax.set(xlabel="episode", ylabel=METRIC_LABELS.get(metric, metric),

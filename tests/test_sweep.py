@@ -520,10 +520,33 @@ def test_the_sweep_plot_draws_mean_and_std_over_seeds_to_the_longest_run(tmp_pat
     [(episodes, low, high)] = bands
     assert episodes.tolist() == [1, 2, 3] and low.tolist() == [1.0, 2.0, 3.0] and high.tolist() == [3.0, 6.0, 3.0]
     [ax] = figures[0].axes
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["dove (2 seeds; 1 stopped early, averaged while "
-                                                                   "they ran)"]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["dove (2 seeds; 1 shorter, averaged while they "
+                                                                   "ran)"]
     assert ax.get_ylabel() == "episodic return" and "mean over seeds, shaded ± 1 std" in ax.get_title()
     assert all(float(t).is_integer() for t in ax.get_xticks())
+
+
+def test_the_sweep_plot_says_which_runs_stopped_and_draws_a_one_episode_run(tmp_path, monkeypatch):
+    # every seed stopped, or all at one episode: the legend said nothing; a one-episode curve had no marker to show
+    # it, and its episode ticks ran 0.96, 0.98, ...
+    pytest.importorskip("matplotlib", reason="matplotlib is not installed (pip install -e '.[plot]')")
+    from matplotlib.figure import Figure
+
+    from dove_ref import plots
+
+    summaries = fake_sweep(tmp_path, {("dove", 0): [], ("dove", 1): [], ("dve", 0): [2.0], ("single", 0): [1.0]})
+    for summary in summaries[:2]:
+        summary["stopped"] = "J past its bound"
+    write_json(tmp_path / "summary.json", summaries)
+    figures = []
+    monkeypatch.setattr(Figure, "savefig", lambda fig, *_, **__: figures.append(fig))
+    plots.plot_sweep(tmp_path)
+    [ax] = figures[0].axes
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [
+        "dove (2 seeds; 2 stopped on the divergence check): no episode finished", "dve (1 seed)", "single (1 seed)"]
+    assert [line.get_marker() for line in ax.get_lines()] == ["o", "s", "D"]  # each variant its own
+    assert [line.get_xdata().tolist() for line in ax.get_lines()] == [[], [1], [1]]
+    assert 1.0 in ax.get_xticks() and all(float(t).is_integer() for t in ax.get_xticks())
 
 
 def test_a_sweep_summary_of_other_entries_is_named_not_a_key_error(tmp_path):
