@@ -274,8 +274,8 @@ def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.A
     try:
         cfg = config_from_args(task, args)
         out = args.out or default_run_dir(task, args.variant, cfg)
+        task.check_env(cfg)  # first: a missing package is the first thing to mend
         check_run_dir(task.name, cfg, out, resume=args.resume, overwrite=args.overwrite)
-        task.check_env(cfg)
         if args.plot:
             from dove_ref.plots import require_matplotlib
 

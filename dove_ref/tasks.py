@@ -58,8 +58,11 @@ class Task:
             if isinstance(entry_point, str):
                 registration.load_env_creator(entry_point)
         except gymnasium.error.DependencyNotInstalled as err:
-            raise ValueError(f"{self.env_id} needs a package that is not installed: {err}. For MuJoCo's envs: "
-                             'pip install -e ".[mujoco]"') from err
+            text = str(err)
+            if "mujoco" in text.lower():  # one command to give: the project's extra, not gymnasium's beside it
+                text = re.sub(r",? run `pip install [^`]*`", "", text)
+                text += "; for MuJoCo's envs: pip install -e \".[mujoco]\""
+            raise ValueError(f"{self.env_id} needs a package that is not installed: {text}") from err
 
     def check_env(self, cfg: Config) -> None:
         """ValueError unless DOVE can run `cfg` on the env (before a run writes anything): its package is

@@ -525,7 +525,9 @@ def test_a_mujoco_task_without_mujoco_is_an_argparse_error(tmp_path, capsys):
         pytest.skip("mujoco is installed")
     with pytest.raises(SystemExit):
         main(TASKS["reacher_mujoco"], ["--out", str(tmp_path / "reacher")])
-    assert 'Reacher-v5 needs a package that is not installed: MuJoCo is not installed' in capsys.readouterr().err
+    err = capsys.readouterr().err  # the project's install command alone (gymnasium's was beside it)
+    assert 'Reacher-v5 needs a package that is not installed: MuJoCo is not installed; for MuJoCo\'s envs: pip ' \
+        'install -e ".[mujoco]"' in err and "gymnasium[mujoco]" not in err
     assert not (tmp_path / "reacher").exists()
 
 
