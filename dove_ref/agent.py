@@ -160,14 +160,15 @@ class DOVE:
             raise ValueError("the env has no max_episode_steps; set Config.N to bound an episode")
         seed = int(self.reset_rng.integers(2**31))
         obs, _ = env.reset(seed=seed)
-        s = env_observation(obs, self.obs_scale.shape[0], f"episode {self.episode + 1}, env.reset")
+        n = self.obs_scale.shape[0]
+        s = env_observation(obs, n, f"episode {self.episode + 1}, env.reset")
         states, actions, next_states, rewards = [], [], [], []
         goal_steps = 0
         info_sums = dict.fromkeys(info_keys, 0.0)
         for t in range(limit):
             a = np.asarray(self.act(s), dtype=self.action_space.dtype)  # what the env is given
             obs, r, terminated, truncated, info = env.step(a)
-            s_next, r, in_goal, values = env_step_values(obs, r, info, s.shape[0], info_keys,
+            s_next, r, in_goal, values = env_step_values(obs, r, info, n, info_keys,
                                                          f"episode {self.episode + 1}, step {t + 1}")
             states.append(s)
             actions.append(a)

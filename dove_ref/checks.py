@@ -60,7 +60,7 @@ def env_step_values(obs: object, reward: object, info: object, n: int, info_keys
     """One env.step's observation (as float64, shape (n,)), reward, info["in_goal"] (False if absent) and the
     `info_keys` entries, or EnvDataError saying `where` (episode and step) and what was wrong."""
     try:
-        s_next, r = env_observation(obs, n, "env.step"), as_f64(reward, "env.step: reward", ())
+        s_next, r = as_f64(obs, "env.step: observation", (n,)), as_f64(reward, "env.step: reward", ())
         if not isinstance(info, dict):
             raise ValueError(f"env.step: info: expected a dict, got {type(info).__name__}")
         in_goal = info.get("in_goal", False)
@@ -71,7 +71,7 @@ def env_step_values(obs: object, reward: object, info: object, n: int, info_keys
             raise ValueError(f"env.step: info: expected the task's info entries {missing}, got keys "
                              f"{sorted(info, key=str)}")
         values = [float(as_f64(info[key], f"env.step: info[{key!r}]", ())) for key in info_keys]
-    except ValueError as err:  # an EnvDataError of env_observation's too
+    except ValueError as err:
         raise EnvDataError(f"{where}: {err}") from None
     return s_next, r, bool(in_goal), values
 

@@ -8,6 +8,7 @@ import platform
 import numpy as np
 
 from dove_ref.blocks import BLOCK_ELEMENTS
+from dove_ref.workers import THREAD_VARS
 
 
 def machine_info() -> dict:
@@ -38,7 +39,7 @@ def blas_threads(info: dict) -> int:
     for lib in info.get("blas") or []:
         if lib["internal_api"] in ("openblas", "mkl", "blis") and lib["num_threads"] is not None:
             return int(lib["num_threads"])
-    for var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):  # without threadpoolctl
+    for var in THREAD_VARS:  # without threadpoolctl; OpenBLAS reads its own first
         if os.environ.get(var, "").strip().isdigit() and int(os.environ[var]) >= 1:
             return int(os.environ[var])
     return os.cpu_count() or 1
