@@ -17,9 +17,10 @@ The ensemble axis is first everywhere: eta is (M, B). On the command line:
     python -m dove_ref.oracle verify tests/golden/*.npz
     python -m dove_ref.oracle golden tests/golden
 
-Reading, checking and making cases (`check_case`, `random_case`, ...) lives in dove_ref.oracle_cases,
-comparison (`compare`, `discrepancies`, ...) in dove_ref.oracle_compare, files and the command line
-(`export`, `load`, `main`, ...) in dove_ref.oracle_files; this module re-exports them (see __all__).
+Reading and checking cases (`check_case`, `net_params`, ...) lives in dove_ref.oracle_cases, making them
+(`random_case`) in dove_ref.oracle_random, comparison (`compare`, `discrepancies`, `select`, ...) in
+dove_ref.oracle_compare, files and the command line (`export`, `load`, `main`, ...) in dove_ref.oracle_files;
+this module re-exports them (see __all__).
 """
 
 from __future__ import annotations
@@ -34,19 +35,21 @@ from dove_ref.adam import AdamState, adam_step
 from dove_ref.ensemble import model_loss
 from dove_ref.mlp import trainable_keys
 from dove_ref.networks import squash_penalty
-from dove_ref.oracle_cases import NETS, Case, adam_keys, check_case, net_params, random_case
-from dove_ref.oracle_compare import Discrepancy, compare, discrepancies, format_table
+from dove_ref.oracle_cases import NETS, Case, adam_keys, check_case, net_params
+from dove_ref.oracle_compare import Discrepancy, compare, discrepancies, format_table, select
 from dove_ref.oracle_files import EXPECTED_PREFIX, export, load, load_npz, main, save_npz
+from dove_ref.oracle_random import random_case
 from dove_ref.rollout import ucb_rollout, ucb_rollout_backward
 from dove_ref.value import value_loss
 
-# The public API. NETS, Case, adam_keys, check_case, net_params, random_case come from dove_ref.oracle_cases;
-# Discrepancy, compare, discrepancies, format_table from dove_ref.oracle_compare;
+# The public API. NETS, Case, adam_keys, check_case, net_params come from dove_ref.oracle_cases;
+# random_case from dove_ref.oracle_random;
+# Discrepancy, compare, discrepancies, format_table, select from dove_ref.oracle_compare;
 # EXPECTED_PREFIX, export, load, load_npz, main, save_npz from dove_ref.oracle_files.
 __all__ = [
     "CASE_KEYS", "EXPECTED_PREFIX", "FORMAT_VERSION", "GOLDEN_CASES", "NETS", "OUTPUT_KEYS", "Case", "Discrepancy",
     "adam_keys", "check_case", "compare", "discrepancies", "evaluate", "export", "format_table", "key_table", "load",
-    "load_npz", "main", "net_params", "output_keys", "random_case", "save_npz", "write_golden",
+    "load_npz", "main", "net_params", "output_keys", "random_case", "save_npz", "select", "write_golden",
 ]
 
 

@@ -1,8 +1,8 @@
-"""Oracle cases: reading, checking and making them (the case half of `dove_ref.oracle`'s contract).
+"""Oracle cases: reading and checking them (the case half of `dove_ref.oracle`'s contract).
 
 A case is a flat dict of float64 arrays; CASE_KEYS in `dove_ref.oracle` lists every key with its shape.
-`check_case` validates a hand-made case, `random_case` makes a reproducible one of any size, and
-`net_params` / `adam_keys` read its networks and its Adam state. `dove_ref.oracle` re-exports them all.
+`check_case` validates a hand-made case, and `net_params` / `adam_keys` read its networks and its Adam
+state (`dove_ref.oracle_random.random_case` makes one). `dove_ref.oracle` re-exports them all.
 """
 
 from __future__ import annotations
@@ -11,8 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from dove_ref.checks import is_int
-from dove_ref.mlp import ACTIVATIONS, Params, init_mlp, trainable_keys
+from dove_ref.mlp import ACTIVATIONS, Params
 
 Case = dict[str, np.ndarray]
 
@@ -160,9 +159,12 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
     m = np.shape(W_last)[-1] if W_last is not None and np.ndim(W_last) == 2 else None
     M = np.shape(model["W0"])[0] if np.ndim(model.get("W0")) == 3 else None
     model_in, model_out = None if n is None or m is None else n + m, None if n is None else n + 1
-    dims = {"policy": (n, m, None), "model": (model_in, model_out, M), "value": (n, 1, None)}
-    for net, (d_in, d_out, members) in dims.items():
-        problems += _check_net(net_params(case, net), net, d_in, d_out, members)
+    # n, m, M are read off s0, the policy's last W, the model's W0: say so, as one wrong key shows everywhere
+    n_from, m_from = "n from s0", f"m from policy/W{_layers(policy) - 1}"
+    dims = {"policy": (n, m, None, (n_from, "m")), "value": (n, 1, None, (n_from, "1")),
+            "model": (model_in, model_out, M, (f"n + m, {n_from}, {m_from}", f"n + 1, {n_from}"))}
+    for net, (d_in, d_out, members, sources) in dims.items():
+        problems += _check_net(net_params(case, net), net, d_in, d_out, members, sources)
 
     b = np.shape(case["batch/s"])[1] if np.ndim(case.get("batch/s")) == 3 else None
     if b == 0:  # L_model, a mean over no transitions, would be NaN
@@ -181,7 +183,8 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
         raise ValueError("invalid oracle case:\n  " + "\n  ".join(problems))
 
 
-def _check_net(params: Params, net: str, d_in: int | None, d_out: int | None, members: int | None) -> list[str]:
+def _check_net(params: Params, net: str, d_in: int | None, d_out: int | None, members: int | None,
+               sources: tuple[str, str]) -> list[str]:
     # shapes only: missing keys are named by _missing, and sizes of None (unknown) are not checked
     problems: list[str] = []
     k = _layers(params)
@@ -202,99 +205,16 @@ def _check_net(params: Params, net: str, d_in: int | None, d_out: int | None, me
             problems.append(f"{net}/W{i}: input size {W.shape[-2]} != output size of {net}/W{i - 1}")
     first, last = params.get("W0"), params.get(f"W{k - 1}")
     if first is not None and d_in is not None and np.shape(first)[-2:-1] != (d_in,):
-        problems.append(f"{net}/W0: expected input size {d_in}, got shape {np.shape(first)}")
+        problems.append(f"{net}/W0: expected input size {d_in} ({sources[0]}), got shape {np.shape(first)}; W is "
+                        "(d_in, d_out), applied as h @ W (torch's nn.Linear.weight is W.T)")
     if last is not None and d_out is not None and np.shape(last)[-1:] != (d_out,):
-        problems.append(f"{net}/W{k - 1}: expected output size {d_out}, got shape {np.shape(last)}")
-    for key, W, axis in (("in_mean", first, -2), ("in_std", first, -2), ("out_mean", last, -1),
-                         ("out_std", last, -1)):
-        if key in params and np.ndim(W) >= 2 and np.shape(params[key]) != (np.shape(W)[axis],):
-            problems.append(f"{net}/{key}: expected shape {(np.shape(W)[axis],)}, got {np.shape(params[key])}")
+        problems.append(f"{net}/W{k - 1}: expected output size {d_out} ({sources[1]}), got shape {np.shape(last)}")
+    for key, W, axis, size in (("in_mean", first, -2, d_in), ("in_std", first, -2, d_in),
+                               ("out_mean", last, -1, d_out), ("out_std", last, -1, d_out)):
+        size = np.shape(W)[axis] if size is None and np.ndim(W) >= 2 else size  # unknown from s0, policy: W's
+        if key in params and size is not None and np.shape(params[key]) != (size,):
+            problems.append(f"{net}/{key}: expected shape {(size,)}, got {np.shape(params[key])}")
     for key in _ACTIVATION_KEYS:
         if key in params and (np.shape(params[key]) != () or str(params[key]) not in ACTIVATIONS):
             problems.append(f"{net}/{key}: expected a 0-d string in {sorted(ACTIVATIONS)}, got {params[key]!r}")
     return problems
-
-
-# --- making cases --------------------------------------------------------------------------------------
-def random_case(
-    seed: int, *, n: int = 3, m: int = 2, M: int = 3, B: int = 4, T: int = 3, hidden: tuple[int, ...] = (8,),
-    activation: str = "tanh", batch: int = 5,
-    policy_hidden: tuple[int, ...] | None = None, model_hidden: tuple[int, ...] | None = None,
-    value_hidden: tuple[int, ...] | None = None, policy_activation: str | None = None,
-    model_activation: str | None = None, value_activation: str | None = None,
-    gamma: float | None = None, beta: float | None = None, eps_sigma: float | None = None,
-    squash_penalty: float | None = None,
-) -> Case:
-    """A reproducible random case: n state dims, m action dims, M members, B initial states, horizon T.
-
-    `hidden` and `activation` apply to all three networks unless overridden per network; `batch` is the
-    per-member size b of the model-learning batch. Every normaliser has non-trivial means and stds and
-    every bias is non-zero, so a forgotten normalisation or bias shows. gamma, beta, eps_sigma and
-    squash_penalty are drawn from the seed's stream unless given; giving one changes no other key. The
-    policy's output is tanh-scaled (out_mean, out_std: centre and half-range of an action box), model and
-    value outputs are identity. The Adam state is on the policy's keys: parameters = the policy's, with
-    random gradient, moments and step >= 1.
-    """
-    for name, value, low in (("seed", seed, 0), ("n", n, 1), ("m", m, 1), ("M", M, 1), ("B", B, 1), ("T", T, 1),
-                             ("batch", batch, 1)):
-        if not is_int(value) or value < low:
-            raise ValueError(f"random_case: expected {name} to be an integer >= {low}, got {value!r}")
-    for name, widths in (("hidden", hidden), ("policy_hidden", policy_hidden), ("model_hidden", model_hidden),
-                         ("value_hidden", value_hidden)):
-        if widths is not None and not (isinstance(widths, tuple) and all(is_int(w) and w >= 1 for w in widths)):
-            raise ValueError(f"random_case: expected {name} to be a tuple of integers >= 1, got {widths!r}")
-    rng = np.random.default_rng(seed)
-
-    def network(sizes: tuple[int, ...], act: str, out_act: str, members: int | None,
-                out_mean_scale: float, out_std_range: tuple[float, float]) -> Params:
-        d_in, d_out = sizes[0], sizes[-1]
-        params = init_mlp(rng, sizes, hidden_activation=act, output_activation=out_act, members=members,
-                          in_mean=rng.normal(0.0, 1.0, d_in), in_std=rng.uniform(0.5, 2.0, d_in),
-                          out_mean=rng.normal(0.0, out_mean_scale, d_out), out_std=rng.uniform(*out_std_range, d_out))
-        for i in range(len(sizes) - 1):  # init_mlp's biases are 0: make them show
-            params[f"b{i}"] = rng.normal(0.0, 0.3, params[f"b{i}"].shape)
-        return params
-
-    def pick(override, default):
-        return default if override is None else override
-
-    def scalar(given: float | None, drawn: float) -> np.ndarray:
-        # drawn even when given, so that fixing one scalar leaves every other draw of the seed's stream as it was
-        return np.array(drawn if given is None else given, dtype=np.float64)
-
-    nets = {
-        "policy": network((n, *pick(policy_hidden, hidden), m), pick(policy_activation, activation), "tanh",
-                          None, 1.0, (0.5, 2.0)),
-        # small state increments keep T-step rollouts in range; the reward row is rescaled below
-        "model": network((n + m, *pick(model_hidden, hidden), n + 1), pick(model_activation, activation),
-                         "identity", M, 0.1, (0.1, 0.4)),
-        "value": network((n, *pick(value_hidden, hidden), 1), pick(value_activation, activation), "identity",
-                         None, 1.0, (0.5, 2.0)),
-    }
-    nets["model"]["out_mean"][n] = rng.normal(0.0, 1.0)
-    nets["model"]["out_std"][n] = rng.uniform(0.5, 2.0)
-    case: Case = {f"{net}/{key}": value for net, params in nets.items() for key, value in params.items()}
-    case["s0"] = rng.normal(0.0, 1.0, (B, n))
-    case["T"] = np.array(T, dtype=np.int64)
-    case["gamma"] = scalar(gamma, rng.uniform(0.8, 0.99))
-    case["beta"] = scalar(beta, rng.uniform(0.5, 2.5))
-    case["eps_sigma"] = scalar(eps_sigma, 10.0 ** rng.uniform(-3, -1))
-    s = rng.normal(0.0, 1.0, (M, batch, n))
-    case["batch/s"] = s
-    case["batch/a"] = rng.normal(0.0, 1.0, (M, batch, m))
-    case["batch/s_next"] = s + rng.normal(0.0, 0.3, (M, batch, n))
-    case["batch/r"] = rng.normal(0.0, 1.0, (M, batch))
-    for key in trainable_keys(nets["policy"]):
-        shape = nets["policy"][key].shape
-        case[f"adam/param/{key}"] = nets["policy"][key].copy()
-        case[f"adam/grad/{key}"] = rng.normal(0.0, 1.0, shape)
-        case[f"adam/m/{key}"] = rng.normal(0.0, 0.3, shape)
-        case[f"adam/v/{key}"] = rng.uniform(0.1, 1.0, shape)
-    case["adam/step"] = np.array(rng.integers(1, 20), dtype=np.int64)
-    case["adam/lr"] = np.array(10.0 ** rng.uniform(-3, -1.5))
-    case["adam/beta1"] = np.array(rng.uniform(0.8, 0.95))
-    case["adam/beta2"] = np.array(rng.uniform(0.95, 0.9999))
-    case["adam/eps"] = np.array(10.0 ** rng.uniform(-6, -3))
-    case["squash_penalty"] = scalar(squash_penalty, rng.uniform(0.01, 1.0))
-    check_case(case)
-    return case

@@ -4,19 +4,21 @@ Works on any two mappings of key -> array (an `evaluate` output and another impl
 knows nothing of the contract's keys. `dove_ref.oracle` re-exports every name here.
 
     compare(expected, actual, rtol=1e-10)          # AssertionError: a table of the worst mismatches
+    compare(expected, actual, keys=["eta", "dJ/*"])  # only these keys (fnmatch patterns): a partial implementation
     rows = discrepancies(expected, actual)         # key -> Discrepancy, the worst entry of that key
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from fnmatch import fnmatchcase
 from typing import NamedTuple
 
 import numpy as np
 
 from dove_ref.checks import is_real
 
-__all__ = ["Discrepancy", "compare", "discrepancies", "format_table"]
+__all__ = ["Discrepancy", "compare", "discrepancies", "format_table", "select"]
 
 
 class Discrepancy(NamedTuple):
@@ -38,6 +40,21 @@ def _check_mappings(expected: object, actual: object, where: str) -> None:
         if not isinstance(arg, Mapping):
             raise ValueError(f"{where} {name}: expected a mapping of output keys to arrays (a dict, or an np.load of "
                              f"an .npz), got {type(arg).__name__}")
+
+
+def select(expected: Mapping[str, np.ndarray], keys: Iterable[str]) -> dict[str, np.ndarray]:
+    """The entries of `expected` whose key matches one of `keys`, fnmatch patterns such as "eta" or "dJ/*".
+
+    ValueError if a pattern matches no key (a typo would otherwise compare nothing and pass)."""
+    # a bare "dJ/*" would be taken letter by letter
+    patterns = list(keys) if isinstance(keys, Iterable) and not isinstance(keys, str) else []
+    if not patterns or not all(isinstance(p, str) for p in patterns):
+        raise ValueError(f"keys: expected a non-empty list of key patterns such as ['eta', 'dJ/*'], got {keys!r}")
+    unmatched = [p for p in patterns if not any(fnmatchcase(key, p) for key in expected)]
+    if unmatched:
+        raise ValueError(f"keys: no key of expected matches {', '.join(map(repr, unmatched))} "
+                         f"(its keys: {', '.join(expected)})")
+    return {key: value for key, value in expected.items() if any(fnmatchcase(key, p) for p in patterns)}
 
 
 def discrepancies(expected: Mapping[str, np.ndarray], actual: Mapping[str, object]) -> dict[str, Discrepancy]:
@@ -87,7 +104,8 @@ def format_table(rows: Sequence[Discrepancy]) -> str:
 
 
 def compare(
-    expected: Mapping[str, np.ndarray], actual: Mapping[str, object], *, rtol: float = 1e-10, atol: float = 0.0
+    expected: Mapping[str, np.ndarray], actual: Mapping[str, object], *, rtol: float = 1e-10, atol: float = 0.0,
+    keys: Iterable[str] | None = None,
 ) -> None:
     """Raise AssertionError unless every key of `expected` is in `actual` and matches.
 
@@ -97,10 +115,15 @@ def compare(
     entry that is ~0 by cancellation does not fail on rounding). A non-finite entry of expected must be
     matched exactly: the same infinity, and NaN matches NaN; NaN or inf where a number is expected fails.
     The message is a table of the worst entry of each failing key, worst first, followed by missing keys
-    and shape and dtype mismatches by name. Keys of `actual` not in `expected` are ignored. ValueError unless
-    rtol and atol are finite numbers >= 0, and unless both arguments are mappings.
+    and shape and dtype mismatches by name. Keys of `actual` not in `expected` are ignored. `keys` (fnmatch
+    patterns, see `select`) compares only the keys of `expected` that match, for an implementation of some of
+    the outputs. An expected key that is all 0 (dP/* at squash_penalty 0) has scale 0: it matches only an
+    exact 0, unless atol > 0. ValueError unless rtol and atol are finite numbers >= 0, and unless both
+    arguments are mappings.
     """
     _check_mappings(expected, actual, "compare")
+    if keys is not None:
+        expected = select(expected, keys)
     for name, tol in (("rtol", rtol), ("atol", atol)):  # a NaN or negative one would fail every key, even equal ones
         if not (is_real(tol) and 0.0 <= tol < np.inf):
             raise ValueError(f"compare: expected {name} to be a finite number >= 0, got {tol!r}")
@@ -131,4 +154,6 @@ def compare(
         lines += ["", f"shape mismatches ({len(shapes)}):", *shapes]
     if dtypes:
         lines += ["", f"dtype mismatches ({len(dtypes)}):", *dtypes]
+    if bad == len(expected) > 1:  # more often two cases than a wrong implementation of every key
+        lines += ["", "every key differs: were these outputs computed from this case (its seed and sizes)?"]
     raise AssertionError("\n".join(lines))

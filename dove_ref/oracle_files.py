@@ -21,7 +21,8 @@ import numpy as np
 
 from dove_ref.flags import parse_widths, positive_int, seed_int, tolerance
 from dove_ref.mlp import ACTIVATIONS
-from dove_ref.oracle_compare import compare, discrepancies
+from dove_ref.oracle_cases import check_case
+from dove_ref.oracle_compare import compare, discrepancies, select
 
 __all__ = ["EXPECTED_PREFIX", "export", "load", "load_npz", "main", "save_npz"]
 
@@ -115,6 +116,14 @@ def _load_expected(path: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarr
     return case, expected
 
 
+def _patterns(text: str) -> list[str]:
+    """--only's value: comma-separated key patterns, none empty."""
+    patterns = text.split(",")
+    if not all(patterns):
+        raise argparse.ArgumentTypeError(f"expected comma-separated key patterns such as eta,dJ/*, got {text!r}")
+    return patterns
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m dove_ref.oracle export|check|verify|golden|keys` (see `--help`); returns the exit status."""
     from dove_ref import oracle  # when called: dove_ref.oracle imports this module
@@ -126,13 +135,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="output .npz path (its directory must exist)")
     for name, default in (("n", 3), ("m", 2), ("M", 3), ("B", 4), ("T", 3), ("batch", 5)):
         p.add_argument(f"--{name}", type=positive_int, default=default, help=f"(default {default})")
-    p.add_argument("--hidden", type=parse_widths, default=(8,), help="hidden widths, comma-separated (default 8)")
+    p.add_argument("--hidden", type=parse_widths, default=(8,),
+                   help="hidden widths, comma-separated; '' for none (default 8)")
     p.add_argument("--activation", default="tanh", choices=sorted(ACTIVATIONS), help="(default tanh)")
+    for name in ("gamma", "beta", "eps_sigma", "squash_penalty"):  # the edge cases: beta 0, gamma 0, ...
+        p.add_argument(f"--{name}", type=float, default=None, help="(default: drawn from the seed)")
     p = sub.add_parser("check", help="compare outputs saved by another implementation with a case's expected")
     p.add_argument("case", help="a file written by export")
     p.add_argument("theirs", help="an .npz holding the output keys (eta, mu, ..., dJ/s0, ...)")
     p.add_argument("--rtol", type=tolerance, default=1e-10, help="a finite number >= 0 (default 1e-10)")
     p.add_argument("--atol", type=tolerance, default=0.0, help="a finite number >= 0 (default 0)")
+    p.add_argument("--only", type=_patterns, default=None, metavar="KEYS",
+                   help="compare only these keys, comma-separated fnmatch patterns (eta,mu,sigma,ucb,J,dJ/*)")
     p = sub.add_parser("verify", help="recompute exported files with this dove_ref and compare")
     p.add_argument("files", nargs="+")
     p.add_argument("--rtol", type=tolerance, default=1e-13, help="a finite number >= 0 (default 1e-13)")
@@ -143,8 +157,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if args.command == "export":
-        case = oracle.random_case(args.seed, n=args.n, m=args.m, M=args.M, B=args.B, T=args.T, hidden=args.hidden,
-                                  activation=args.activation, batch=args.batch)
+        try:
+            case = oracle.random_case(args.seed, n=args.n, m=args.m, M=args.M, B=args.B, T=args.T,
+                                      hidden=args.hidden, activation=args.activation, batch=args.batch,
+                                      gamma=args.gamma, beta=args.beta, eps_sigma=args.eps_sigma,
+                                      squash_penalty=args.squash_penalty)
+        except ValueError as err:  # a scalar out of its range (beta < 0, gamma >= 1, ...): check_case names it
+            export_parser.error(str(err).replace(":\n  ", ": ").replace("\n  ", "; "))
         try:
             export(args.out, case)
         except OSError as err:  # no such directory, a directory, no permission: a wrong option, like the others
@@ -154,7 +173,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "check":
         try:
-            _, expected = _load_expected(args.case)
+            case, expected = _load_expected(args.case)
+            try:
+                check_case(case)  # expected outputs of an invalid case are no reference
+            except ValueError as err:
+                raise ValueError(f"{args.case}: {err}") from err
+            if args.only is not None:
+                expected = select(expected, args.only)
             theirs = _opened(args.theirs, "an .npz of output keys", load_npz)
             if any(key.startswith(EXPECTED_PREFIX) for key in theirs):
                 raise ValueError(f"{args.theirs} holds {EXPECTED_PREFIX}* keys: an exported case, not an "
@@ -168,7 +193,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{args.theirs} does not match {args.case}:\n{err}")
             return 1
         worst = max(discrepancies(expected, theirs).values(), key=lambda r: r.max_rel)
-        print(f"OK: all {len(expected)} keys match (worst: {worst.key}, max rel err {worst.max_rel:.2e})")
+        which = "all " if args.only is None else ""
+        print(f"OK: {which}{len(expected)} keys match (worst: {worst.key}, max rel err {worst.max_rel:.2e})")
         return 0
     if args.command == "verify":
         status = 0

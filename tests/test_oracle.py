@@ -461,8 +461,8 @@ def test_compare_orders_failing_keys_by_relative_not_absolute_error():
     actual = {"big": np.array([1001.0, 1.0]), "small": np.array([1.1, 0.5])}
     with pytest.raises(AssertionError) as info:
         oracle.compare(expected, actual)
-    rows = [line.split()[0] for line in str(info.value).splitlines()[3:]]
-    assert rows == ["small", "big"]
+    table = str(info.value).split("\n\n")[1]  # the table, between the first line and the closing question
+    assert [line.split()[0] for line in table.splitlines()[1:]] == ["small", "big"]
 
 
 @pytest.mark.parametrize(

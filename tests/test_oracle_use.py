@@ -1,0 +1,138 @@
+"""The oracle as another implementation's tests use it: part of the outputs, edge cases from the command line,
+and messages that point at the cause (a case from another seed, a transposed weight, a wrong s0)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dove_ref import oracle
+
+ROLLOUT_KEYS = ["eta", "mu", "sigma", "ucb", "J", "dJ/*"]
+
+
+def small_case(seed: int = 0, **kwargs) -> oracle.Case:
+    sizes = {"n": 3, "m": 2, "M": 3, "B": 4, "T": 2, "hidden": (5,), "activation": "tanh", "batch": 3}
+    return oracle.random_case(seed, **{**sizes, **kwargs})
+
+
+def rollout_outputs(expected: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """What an implementation of eqs. (3)-(5) and dJ alone returns."""
+    return {key: value for key, value in expected.items() if key in ("eta", "mu", "sigma", "ucb", "J")
+            or key.startswith("dJ/")}
+
+
+# --- compare(keys=...) ----------------------------------------------------------------------------------
+def test_compare_with_keys_checks_only_the_matching_keys():
+    expected = oracle.evaluate(small_case(0))
+    mine = rollout_outputs(expected)
+    oracle.compare(expected, mine, keys=ROLLOUT_KEYS)
+    with pytest.raises(AssertionError, match="missing keys"):
+        oracle.compare(expected, mine)  # all keys: L_value, L_model, adam/* are missing
+    selected = oracle.select(expected, ROLLOUT_KEYS)
+    assert list(selected) == list(mine) and all(selected[k] is expected[k] for k in selected)
+
+
+def test_compare_with_keys_still_fails_a_wrong_selected_key():
+    expected = oracle.evaluate(small_case(0))
+    mine = {**rollout_outputs(expected), "dJ/s0": expected["dJ/s0"] * (1 + 1e-6)}
+    with pytest.raises(AssertionError, match=r"1 of \d+ keys differ[\s\S]*dJ/s0"):
+        oracle.compare(expected, mine, keys=ROLLOUT_KEYS)
+    oracle.compare(expected, mine, keys=["eta", "mu"])  # dJ/s0 not selected
+
+
+@pytest.mark.parametrize(("keys", "message"), [
+    (["eta", "dJ/polcy/*"], "no key of expected matches 'dJ/polcy/*'"),
+    ("eta", "expected a non-empty list of key patterns"),  # a bare string would be matched letter by letter
+    ([], "expected a non-empty list of key patterns"),
+    ([1], "expected a non-empty list of key patterns"),
+    (3, "expected a non-empty list of key patterns"),
+])
+def test_compare_refuses_keys_that_would_compare_nothing_or_something_else(keys, message):
+    expected = oracle.evaluate(small_case(0))
+    with pytest.raises(ValueError) as info:
+        oracle.compare(expected, expected, keys=keys)
+    assert message in str(info.value)
+
+
+# --- messages that point at the cause ----------------------------------------------------------------------
+def test_compare_asks_about_the_case_when_every_key_differs():
+    expected, other = oracle.evaluate(small_case(0)), oracle.evaluate(small_case(1))
+    with pytest.raises(AssertionError) as info:
+        oracle.compare(expected, other)
+    assert str(info.value).endswith("every key differs: were these outputs computed from this case (its seed and "
+                                    "sizes)?")
+    wrong_eta = {**expected, "eta": expected["eta"] + 1.0}
+    with pytest.raises(AssertionError) as info:
+        oracle.compare(expected, wrong_eta)
+    assert "every key differs" not in str(info.value)
+
+
+def test_check_case_says_where_it_read_the_sizes_it_expects():
+    case = small_case(0)
+    with pytest.raises(ValueError) as info:
+        oracle.check_case({**case, "s0": case["s0"][:, :2]})  # n = 2 read off s0, 3 everywhere else
+    message = str(info.value)
+    assert "policy/W0: expected input size 2 (n from s0), got shape (3, 5)" in message
+    assert "model/W0: expected input size 4 (n + m, n from s0, m from policy/W1), got shape (3, 5, 5)" in message
+
+
+def test_check_case_names_the_layout_of_a_transposed_weight():
+    case = small_case(0)
+    with pytest.raises(ValueError) as info:
+        oracle.check_case({**case, "policy/W0": case["policy/W0"].T.copy()})  # nn.Linear's (d_out, d_in)
+    message = str(info.value)
+    assert "policy/W0: expected input size 3 (n from s0), got shape (5, 3); W is (d_in, d_out), applied as h @ W " \
+           "(torch's nn.Linear.weight is W.T)" in message
+    assert "policy/in_mean" not in message  # it is (n,), as documented: the weight is what is wrong
+
+
+# --- the command line --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("scalars", [{"beta": 0.0}, {"gamma": 0.0}, {"squash_penalty": 0.0, "beta": 1.5},
+                                     {"eps_sigma": 1e-8}])
+def test_cli_export_fixes_the_scalars_it_is_given(tmp_path, scalars):
+    path = tmp_path / "c.npz"
+    flags = [word for name, value in scalars.items() for word in (f"--{name}", repr(value))]
+    assert oracle.main(["export", "--seed", "0", "--out", str(path), *flags]) == 0
+    case, _ = oracle.load(path)
+    assert all(case[name] == value for name, value in scalars.items())
+    drawn = oracle.random_case(0, **scalars)
+    assert set(case) == set(drawn) and all(np.array_equal(case[k], drawn[k]) for k in case)
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--beta", "-1"], "beta: expected a value >= 0, got -1.0"),
+    (["--gamma", "1"], "gamma: expected a value in [0, 1), got 1.0"),
+    (["--eps_sigma", "nan"], "eps_sigma: expected finite values, got nan"),
+])
+def test_cli_export_refuses_a_scalar_out_of_its_range(tmp_path, capsys, flags, message):
+    with pytest.raises(SystemExit) as info:
+        oracle.main(["export", "--seed", "0", "--out", str(tmp_path / "c.npz"), *flags])
+    assert info.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "c.npz").exists()
+
+
+def test_cli_check_only_compares_the_matching_keys(tmp_path, capsys):
+    case_path, theirs = tmp_path / "case.npz", tmp_path / "theirs.npz"
+    oracle.export(case_path, small_case(0))
+    _, expected = oracle.load(case_path)
+    np.savez(theirs, **rollout_outputs(expected))
+    assert oracle.main(["check", str(case_path), str(theirs), "--only", ",".join(ROLLOUT_KEYS)]) == 0
+    assert capsys.readouterr().out.startswith(f"OK: {len(rollout_outputs(expected))} keys match (worst: ")
+    assert oracle.main(["check", str(case_path), str(theirs)]) == 1
+    assert oracle.main(["check", str(case_path), str(theirs), "--only", "eta,L_valu"]) == 2
+    assert "no key of expected matches 'L_valu'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        oracle.main(["check", str(case_path), str(theirs), "--only", "eta,,mu"])
+    assert "argument --only: expected comma-separated key patterns" in capsys.readouterr().err
+
+
+def test_cli_check_refuses_an_invalid_case_as_verify_does(tmp_path, capsys):
+    case_path, theirs = tmp_path / "case.npz", tmp_path / "theirs.npz"
+    case = small_case(0)
+    expected = oracle.evaluate(case)
+    oracle.export(case_path, {**case, "s0": case["s0"].astype(np.float32)}, expected=expected)
+    np.savez(theirs, **expected)
+    assert oracle.main(["check", str(case_path), str(theirs)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {case_path}: invalid oracle case:") and "s0: expected float64, got float32" in err
