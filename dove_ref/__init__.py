@@ -10,7 +10,7 @@ Module map (paper equation in brackets):
     ensemble   M particles: model step and model learning           [eq. 1, section 5.1]
     rollout    ensemble rollouts, UCB objective, BPTT               [eqs. 2-5]
     value      optimistic value fitting                             [eq. 6]
-    networks   the model, policy and value built from Config        [-]
+    networks   the model, policy and value built from Config        [eqs. 1, 6]
     iteration  policy_value_step: a policy step, then value steps   [eq. 6]
     agent      DOVE: act, train                                     [Algorithm 1]
 """

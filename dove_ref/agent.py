@@ -22,6 +22,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import gymnasium
 import numpy as np
 
 from dove_ref.adam import AdamState, adam_init
@@ -69,10 +70,8 @@ def record_keys(info_keys: tuple[str, ...] = ()) -> tuple[str, ...]:
 class DOVE:
     """The agent: networks, optimiser states, memory and RNG streams, trained by `train`."""
 
-    def __init__(
-        self, observation_space: object, action_space: object, config: Config | None = None,
-        project_states: Callable[[np.ndarray], np.ndarray] | None = None,
-    ):
+    def __init__(self, observation_space: object, action_space: object, config: Config | None = None,
+                 project_states: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         """`project_states` (optional) maps perturbed initial conditions s0 (B, n) onto the set of valid
         observations (e.g. the pendulum's unit circle, `dove_envs.sparse_pendulum.project_observation`);
         without it they are clipped to the observation Box where it is bounded."""
@@ -148,7 +147,8 @@ class DOVE:
         return forward(self.policy, x)[0]
 
     # --- Algorithm 1, online phase --------------------------------------------------------------------
-    def collect(self, env, on_progress: Progress | None = None, info_keys: tuple[str, ...] = ()) -> dict[str, float]:
+    def collect(self, env: gymnasium.Env, on_progress: Progress | None = None,
+                info_keys: tuple[str, ...] = ()) -> dict[str, float]:
         """Run one episode with the current policy and add its transitions to memory.
 
         Returns return, steps, goal_steps (steps with info["in_goal"]) and the episode mean of every
@@ -199,9 +199,9 @@ class DOVE:
         return float(losses[-max(1, len(losses) // 10):].mean())
 
     def initial_states(self) -> np.ndarray:
-        """A batch s0 (batch_size, n) of initial conditions: states of D perturbed locally (memory.py),
-        then mapped by `project_states` if given, else clipped to the observation Box where bounded:
-        a perturbed state must still be one the env can be in, or the models are never corrected there."""
+        """A batch s0 (batch_size, n) of initial conditions: states of D perturbed (memory.py), then mapped by
+        `project_states` if given (the pendulum's leaves its velocity unbounded), else clipped to the Box where
+        bounded: a perturbed state should be one the env can be in, or the models are never corrected there."""
         cfg = self.config
         s0 = initial_states(self.memory, self.start_rng, cfg.batch_size, cfg.perturb_scale, self.start_floor,
                             cap=cfg.perturb_cap * self.obs_scale,
@@ -259,16 +259,17 @@ class DOVE:
         return {"J": float(J), "sigma": float(sigma), "value_loss": float(v_loss), "explained_variance": ev,
                 "s0_at_bounds": at_bounds, "value_loop_gain": gain}
 
-    def train(self, env, episodes: int | None = None, *, on_episode: Callable[[dict], None] | None = None,
-              on_progress: Progress | None = None, info_keys: tuple[str, ...] = ()) -> list[dict]:
+    def train(self, env: gymnasium.Env, episodes: int | None = None, *,
+              on_episode: Callable[[dict], None] | None = None, on_progress: Progress | None = None,
+              info_keys: tuple[str, ...] = ()) -> list[dict]:
         """Run Algorithm 1 for `episodes` (default Config.K) more episodes; one record per episode.
 
-        A record holds episode (1-based), return, steps, goal_steps, mean_<key> for `info_keys`,
-        model_loss, J, sigma, value_loss, explained_variance (of V on fresh UCB targets after the
-        episode's B iterations, value.explained_variance), s0_at_bounds (the fraction of the last batch's
-        initial conditions with a coordinate on a bound of the observation Box), value_loop_gain (on
-        that batch, value.value_loop_gain: above 1, V's own spread inflates its targets) and seconds;
-        `on_episode(record)` is called after each.
+        A record holds episode (1-based), return, steps, goal_steps, mean_<key> for `info_keys`, model_loss, J,
+        sigma, value_loss, explained_variance (value.explained_variance of V on fresh UCB targets after the
+        episode's B iterations; near 1 for a flat V too if they spread less than value_std_floor), s0_at_bounds
+        (the fraction of the last batch's s0 with a coordinate on or beyond a bound of the observation Box),
+        value_loop_gain (value.value_loop_gain on that batch; both with V's own V(s_T), also where the targets
+        use the slow copy V') and seconds; `on_episode(record)` is called after each.
         """
         for name in ("observation_space", "action_space"):
             check_same_box(getattr(env, name), getattr(self, name), f"env {name}")

@@ -2,8 +2,9 @@
 
 Field names are the paper's symbols where it has one (M, T, beta, gamma, K, N, B). The paper's
 Appendix A is not public: every default below is ours, most taken from a throwaway prototype on the
-sparse pendulum (shared/notes/pendulum-prototype.md), the learning rates from a check on the dense
-Pendulum-v1; each field's docstring says where its value comes from.
+sparse pendulum (its notes are not in this repository; the README's "Sparse pendulum" measures the traps
+they name), the learning rates from a check on the dense Pendulum-v1; each field's docstring says where
+its value comes from.
 
 Note on B: in the paper, and here, `B` is Algorithm 1's number of batches (policy/value iterations)
 per episode. The number of initial states in one batch is `batch_size`; array shapes such as
@@ -46,14 +47,16 @@ class Config:
     beta: float = 2.0
     """Optimism: eta_UCB = mu + beta * sigma, eq. (5). beta = 0 is the greedy DVE baseline."""
     eps_sigma: float = 1e-8
-    """sigma = sqrt(var + eps_sigma) in eq. (5), so sigma's gradient exists at zero ensemble spread."""
+    """Ours (eq. (5) has sigma = sqrt(var)): sigma = sqrt(var + eps_sigma), so sigma's gradient exists at zero
+    ensemble spread; 1e-8 raises sigma by at most 1e-4."""
     batch_size: int = 128
     """Initial states per batch (the B of array shapes s0 (B, n)), sampled from memory (Algorithm 1)."""
     perturb_scale: float = 2.0
     """Initial conditions: s0 = s + perturb_scale * spread * N(0, 1), s from memory (Algorithm 1), then
-    projected onto valid observations if the task has a projection, else clipped to the observation Box
-    (DOVE.initial_states). Ours: on the sparse pendulum (squash_penalty 0.01, no projection) 1.0 left
-    seeds 1 and 4 without reward for 8 episodes; 2.0 found it in all 5 seeds by episode 4."""
+    mapped by the task's projection if it has one (the pendulum's: onto the unit circle, its velocity left
+    unbounded), else clipped to the observation Box (DOVE.initial_states). Ours: on the sparse pendulum
+    (squash_penalty 0.01, no projection) 1.0 left seeds 1 and 4 without reward for 8 episodes; 2.0 found it
+    in all 5 seeds by episode 4."""
     perturb_floor: float = 0.05
     """spread = max(std(memory), perturb_floor * observation scale), so a memory of one state at rest
     still gives initial conditions around it (observation scale: half the Box range, or 1 if infinite)."""
@@ -98,7 +101,7 @@ class Config:
     squash_penalty: float = 0.01
     """Ours, not the paper's: the policy step ascends J - squash_penalty * mean(z^2) over s0, z the
     policy's pre-tanh output. Without it the first episode's optimism drives z to ~4.8 (tanh' ~ 3e-4)
-    and the policy stays at full torque for good: the constant-torque trap of the prototype notes."""
+    and the policy stays at full torque for good: the constant-torque trap (README, "Sparse pendulum")."""
     clip_rollout_states: bool = False
     """Ours, not the paper's: clip every state the particles predict in a rollout (eqs. 2-3) to the
     observation Box where it is bounded, as the env clips its own (the gradient is 0 where a bound
@@ -125,8 +128,9 @@ class Config:
     value_init_scale: float = 1e-2
     """Scale of the last-layer weights of V_nu (eqs. 3 and 6) at init: V starts near 0."""
     value_std_floor: float = 1.0
-    """V's output scaling is refitted every episode to the mean and std of the UCB targets (eq. 6), with
-    std >= value_std_floor, preserving V (value.rescale_value_output): values of any size learn alike."""
+    """Ours, not the paper's: V's output scaling is refitted every episode to the mean and std of the UCB
+    targets (eq. 6), with std >= value_std_floor, preserving V (value.rescale_value_output): values of any
+    size learn alike."""
     divergence_factor: float = 1000.0
     """Ours: a policy step whose J (eq. 6) exceeds divergence_factor * R / (1 - gamma) in absolute value,
     R = max(largest absolute reward in memory, reward_std_floor), stops the run (DivergenceError): R / (1 -

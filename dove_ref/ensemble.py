@@ -1,10 +1,14 @@
 """The model ensemble: M particles g_i = {f_i, r_i}, learned by eq. (1), stepped in rollouts.
 
-Each particle is one MLP (ensemble-stacked on axis 0) mapping [s_t, a_t] to [s_{t+1} - s_t, r_t].
-Its output scaling (out_mean, out_std) is the target normalisation, so eq. (1)'s squared error on
-normalised targets is
+Each particle is one MLP (ensemble-stacked on axis 0) mapping [s_t, a_t] to [s_{t+1} - s_t, r_t]:
+eq. (1)'s joint g_omega, so f_i and r_i share hidden layers (ours; section 5.1's phi_i, psi_i could be
+two networks). Its output scaling (out_mean, out_std) is the target normalisation, and the loss is
+eq. (1)'s squared error on normalised targets,
 
-    L_model = 1/M sum_i 1/b sum_k || (tau_k - g_i(s_k, a_k)) / out_std ||^2,   tau = [s' - s, r].
+    L_model = 1/M sum_i 1/b sum_k || (tau_k - g_i(s_k, a_k)) / out_std ||^2,   tau = [s' - s, r],
+
+which weights each dimension j of tau by 1 / out_std_j^2 (ours: eq. (1) is unweighted), so that the
+reward and every state dimension are fitted on one scale whatever their units.
 
 Particles differ by their initial weights and by their minibatch order: each draws its batches from
 its own RNG stream (section 5.1). Training warm-starts from the previous episode's weights; the
@@ -94,7 +98,8 @@ def model_loss(
 
 
 def refit_normalizers(model: Params, memory: Memory, input_floor: np.ndarray, target_floor: np.ndarray) -> Params:
-    """The model with in/out normalisation recomputed from all of memory (floored stds)."""
+    """The model with in/out normalisation recomputed from all of memory, stds floored at input_floor (n + m,)
+    and target_floor (n + 1,)."""
     in_mean, in_std = fit_normalizer(np.concatenate([memory.s, memory.a], axis=1), input_floor)
     targets = np.concatenate([memory.s_next - memory.s, memory.r[:, None]], axis=1)
     out_mean, out_std = fit_normalizer(targets, target_floor)

@@ -1,7 +1,9 @@
-"""One iteration of Algorithm 1's inner loop ('for b <- 1 to B'): a policy step, then value steps, eq. (6).
+"""One iteration of Algorithm 1's inner loop ('for b <- 1 to Config.B'): a policy step, then value steps, eq. (6).
 
-    policy step: theta <- Adam ascent on J - P,  J = 1/B sum_b ucb_b  (eqs. 2-5, by BPTT through the rollout)
-    value step:  nu <- Adam descent on 1/B sum_b (V(s0_b) - ucb_b)^2, ucb under the updated policy   (eq. 6)
+On a batch s0 of batch_size initial states s0_k (its B in shapes, (B, n), is Config.batch_size):
+
+    policy step: theta <- Adam ascent on J - P,  J = mean_k ucb_k  (eqs. 2-5, by BPTT through the rollout)
+    value step:  nu <- Adam descent on mean_k (V(s0_k) - ucb_k)^2, ucb under the updated policy   (eq. 6)
                  (ucb's bootstrap from a slow copy V' of V if Config.value_target_tau < 1; ours)
 
 P is our squash penalty (`networks.squash_penalty`, Config.squash_penalty; not the paper's). `DOVE.improve`

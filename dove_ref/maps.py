@@ -4,10 +4,12 @@ For each state s of a grid over a plane (for the pendulum: angle x angular veloc
 
     reward_mean, reward_std   mean and std over the M particles of r_i(s, pi(s))      Fig. 1 (A)
     value                     the optimistic value V(s), eq. (6)                      Fig. 1 (B, D, E)
-    return_std                sigma of eq. (4) for a rollout from s                   Fig. 1 (B, D, E)
+    return_std                sigma of eq. (4) for a rollout from s                   Fig. 1 (B, D, E), ours*
     ucb                       mu + beta * sigma of eq. (5) from s
     action                    pi(s), first action dimension                           Fig. 1 (C)
 
+*V is one network and has no std of its own: the figure's "value ... standard deviation" is shown as the
+particles' spread sigma of the T-step return from s under pi, V(s_T) included (our reading).
 Computed with the same functions the agent trains with; no plotting here (see plots.py).
 """
 

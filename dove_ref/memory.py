@@ -7,8 +7,10 @@ Initial conditions for the policy and value rollouts are "sampled from D and per
     s0 = s + std * xi,   s ~ U(D),  xi ~ N(0, I),
     std = min(perturb_scale * max(std(D), floor), cap)          (per dimension)
 
-The floor matters after a first episode spent at rest: D then holds one state, std(D) = 0, and without
-it every rollout would start from that one state. The cap (ours, none by default) keeps the noise
+The paper says only "locally"; the noise's scale is ours: the memory's own per-dimension spread std(D)
+times perturb_scale, which is no longer local once D spans the Box (the cap below bounds it). The floor
+matters after a first episode spent at rest: D then holds one state, std(D) = 0, and without it every
+rollout would start from that one state. The cap (ours, none by default) keeps the noise
 within the Box once std(D) spans it, and the first `unperturbed` rows of a batch (ours, 0 by default)
 are states of D themselves. Their noise is drawn all the same and set to 0, so every other row gets the
 draws it would get without them.
@@ -33,6 +35,7 @@ class Memory(NamedTuple):
 
     @classmethod
     def empty(cls, n: int, m: int) -> Memory:
+        """No transitions yet, for n state and m action dimensions."""
         return cls(np.zeros((0, n)), np.zeros((0, m)), np.zeros((0, n)), np.zeros(0))
 
     def __len__(self) -> int:  # type: ignore[override]

@@ -133,8 +133,9 @@ def forward(params: Params, x: np.ndarray) -> tuple[np.ndarray, MLPCache]:
 
 
 def predict(params: Params, x: np.ndarray) -> np.ndarray:
-    """The y of `forward`, for an output that is not differentiated: no cache is kept, and each
-    layer's activation overwrites its pre-activation (one array per layer instead of two)."""
+    """The y of `forward`, for an output that is not differentiated: no cache is kept, so each layer's
+    array is freed once the next layer has used it (forward keeps them all, and for swish, softplus and
+    relu what their derivative needs)."""
     return _forward(params, x, keep_cache=False)[0]
 
 

@@ -4,10 +4,11 @@
     policy pi(s) -> a                 tanh into the action box, deterministic   section 4.2
     value  V(s) -> scalar             optimistic value                          eq. (6)
 
-All three are `mlp` records. The policy and value normalise their input by the observation scale (half
-the Box range, 1 where unbounded), which is fixed; the model's normalisers are refitted from memory
-every episode (see `ensemble.refit_normalizers`). `squash_penalty` is the one term of the policy step
-that is ours, not the paper's: a penalty on the policy's pre-tanh output (Config.squash_penalty).
+All three are `mlp` records. The policy and value divide their input by the observation scale (half
+the Box range, 1 where unbounded; not centred: in_mean = 0), which is fixed; the model's normalisers are
+refitted from memory every episode (see `ensemble.refit_normalizers`). `squash_penalty` is the one term of
+the policy step that is ours, not the paper's: a penalty on the policy's pre-tanh output
+(Config.squash_penalty).
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ def init_model(rng: np.random.Generator, n: int, m: int, cfg: Config) -> Params:
 def init_policy(
     rng: np.random.Generator, obs_scale: np.ndarray, centre: np.ndarray, half_range: np.ndarray, cfg: Config
 ) -> Params:
-    """pi(s) = centre + half_range * tanh(...): with a tiny last layer it starts at the box centre."""
+    """pi(s) = centre + half_range * tanh(...): with a tiny last layer it starts at the box centre.
+    obs_scale (n,), centre and half_range (m,)."""
     obs_scale = as_f64(obs_scale, "init_policy obs_scale", (None,))
     centre = as_f64(centre, "init_policy centre", (None,))
     n, m = obs_scale.shape[0], centre.shape[0]
@@ -44,7 +46,8 @@ def init_policy(
 
 
 def init_value(rng: np.random.Generator, obs_scale: np.ndarray, cfg: Config) -> Params:
-    """V(s) = network(s / obs_scale), starting near 0 (its output scaling is refitted every episode)."""
+    """V(s) = network(s / obs_scale), obs_scale (n,), starting near 0 (its output scaling is refitted every
+    episode)."""
     obs_scale = as_f64(obs_scale, "init_value obs_scale", (None,))
     return init_mlp(
         rng,

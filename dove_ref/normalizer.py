@@ -43,10 +43,10 @@ def fit_normalizer(data: np.ndarray, floor: np.ndarray | float) -> tuple[np.ndar
 
 
 def normalize_forward(x: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """u = (x - mean) / std, broadcasting over leading axes."""
+    """u = (x - mean) / std: x (..., d), mean and std (d,), broadcasting over leading axes."""
     return (x - mean) / std
 
 
 def normalize_backward(du: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """dx = du / std (mean and std are statistics, not trained, so they get no gradient)."""
+    """dx = du / std, du (..., d), std (d,) (mean and std are statistics, not trained: no gradient)."""
     return du / std

@@ -5,7 +5,7 @@ From initial states s0 (B, n), every particle i rolls out T steps under the dete
     s_{i,0} = s0,  a_{i,t} = pi(s_{i,t}),  s_{i,t+1} = s_{i,t} + d_{i,t},  (d_{i,t}, r_{i,t}) = g_i(s_{i,t}, a_{i,t})
     eta_i   = sum_{t<T} gamma^t r_{i,t} + gamma^T V(s_{i,T})                               (3)
     mu      = 1/M sum_i eta_i,   var = 1/M sum_i (eta_i - mu)^2                            (4)
-    sigma   = sqrt(var + eps_sigma)       (eps_sigma > 0: the gradient exists at zero spread)
+    sigma   = sqrt(var + eps_sigma)       (ours, eq. (5) has sqrt(var): a gradient at zero spread)
     ucb     = mu + beta * sigma                                                            (5)
     J       = 1/B sum_b ucb_b             (the policy objective of eq. (6), batch mean)
 

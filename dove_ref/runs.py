@@ -1,6 +1,6 @@
 """Runs: the command line, output files, per-episode log and checkpoints shared by every example.
 
-An example is a `Task` (an env id and the Config defaults that solve it) handed to `main`. A run writes
+An example is a `Task` (an env id and the Config defaults we chose for it) handed to `main`. A run writes
 
     DIR/config.json      the full Config (strict JSON, inf as "inf")
     DIR/metrics.jsonl    one JSON object per episode (episode is 1-based)

@@ -48,6 +48,7 @@ class Task:
     lines and tables give the episode in which the reward was first found (and a run's, the goal steps)."""
 
     def make_env(self) -> gymnasium.Env:
+        """The task's env, made with its env_kwargs."""
         return gymnasium.make(self.env_id, **dict(self.env_kwargs))
 
     def check_available(self) -> None:
@@ -132,8 +133,9 @@ TASKS: dict[str, Task] = {
         project_states=car.project_observation,  # into the Box, never moving left at the left wall
     ),
     "hopper": HOPPER,
-    # The same hopper and Config with MBBL's reward (hopper.MBBL_REWARD), the benchmark of section 7.2: a
-    # height cost in place of Hopper-v5's bonus while healthy, which is flat once the hopper has fallen.
+    # The same hopper and Config with MBBL's reward (hopper.MBBL_REWARD), the benchmark of section 7.2: an
+    # ungated +1 and a height cost -3 (z - 1.3)^2 in place of Hopper-v5's bonus while healthy, which is flat
+    # (0) once the hopper has fallen.
     "hopper_mbbl": dataclasses.replace(HOPPER, name="hopper_mbbl", env_kwargs=tuple(hopper.MBBL_REWARD.items())),
     "reacher_mujoco": Task(
         name="reacher_mujoco",

@@ -39,7 +39,8 @@ def value_loss(value: Params, s0: np.ndarray, target: np.ndarray) -> tuple[float
 
 
 def rescale_value_output(value: Params, mean: float, std: float) -> Params:
-    """V with output scaling out_mean = mean, out_std = std (1-vectors), and the same function.
+    """V with output scaling out_mean = mean, out_std = std (1-vectors), and the same function. Ours, not the
+    paper's: DOVE.improve refits V's scale to its UCB targets each episode (Config.value_std_floor).
 
     V = out_mean + out_std * (h @ Wk + bk); the last layer absorbs the change of scaling:
     Wk' = Wk * s / std,  bk' = (bk * s + m - mean) / std,  with m, s the previous out_mean, out_std.
@@ -64,9 +65,11 @@ def explained_variance(v: np.ndarray, target: np.ndarray, std_floor: float) -> f
     """How much of the targets' spread V explains: 1 - var(target - v) / std^2, v and target (B,).
 
     std = max(std(target), std_floor), the scale `rescale_value_output` is given, so a constant target
-    gives a finite number. 1: V tracks its targets; about 0 (or below): V is flat over the states, e.g.
-    with every tanh unit of a hidden layer saturated, and carries nothing past the horizon T. Ours, as
-    CleanRL's PPO logs it for its critic.
+    gives a finite number. 1: V tracks its targets; about 0 (or below), when the targets spread more than
+    std_floor: V is flat over the states, e.g. with every tanh unit of a hidden layer saturated, and carries
+    nothing past the horizon T. Targets that spread less than std_floor give even a flat V about
+    1 - (std(target) / std_floor)^2, near 1: read it with the targets' spread. Ours, as CleanRL's PPO logs
+    it for its critic.
     """
     v, target = as_f64(v, "explained_variance v"), as_f64(target, "explained_variance target")
     if v.shape != target.shape or v.ndim != 1 or v.size == 0:  # no targets have no variance: NaN
@@ -77,7 +80,8 @@ def explained_variance(v: np.ndarray, target: np.ndarray, std_floor: float) -> f
 
 
 def value_loop_gain(v0: np.ndarray, v_T: np.ndarray, discount: float, beta: float) -> float:
-    """The factor by which one value step would multiply V if every reward were 0: the least-squares G
+    """The factor by which refitting V to its targets (one iteration of fitted value iteration, not one Adam
+    value step) would multiply V if every reward were 0: the least-squares G
     with G V(s0_b) ~ discount * (mean_i V(s_T,i) + beta std_i V(s_T,i)), v0 (B,), v_T (M, B) from the
     rollout, discount = gamma^T; nan if V(s0) is 0 on the whole batch.
 

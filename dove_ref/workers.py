@@ -18,6 +18,7 @@ import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from types import ModuleType
 
 from dove_ref.checks import EnvDataError
 from dove_ref.config import Config
@@ -115,7 +116,7 @@ def _terminate(pool: ProcessPoolExecutor) -> None:
     pool.shutdown(wait=True, cancel_futures=True)
 
 
-def require_ray():
+def require_ray() -> ModuleType:
     """The ray module, or ImportError saying how to install it."""
     try:
         import ray

@@ -26,8 +26,8 @@ EPISODE_STEPS = 200
 
 
 def angle_normalize(x: np.ndarray) -> np.ndarray:
-    """Wrap angles to [-pi, pi], exactly as Pendulum-v1 does (0 is upright; rounding in `%` can give pi
-    itself, just below -pi)."""
+    """Wrap angles x (any shape) to [-pi, pi], exactly as Pendulum-v1 does (0 is upright; rounding in `%`
+    can give pi itself, just below -pi)."""
     return ((x + np.pi) % (2 * np.pi)) - np.pi
 
 
