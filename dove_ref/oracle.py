@@ -54,8 +54,9 @@ __all__ = [
 
 
 FORMAT_VERSION = 2
-"""Version of the contract (keys, shapes, formulas). Any change to what `evaluate` computes, or to the
-keys, bumps it and regenerates the golden files (`python -m dove_ref.oracle golden tests/golden`)."""
+"""Version of the contract (keys, shapes, formulas, random_case's draws). Any change to what `evaluate`
+computes, to the keys or to the arrays `random_case` draws for a seed bumps it and regenerates the golden files
+(`python -m dove_ref.oracle golden tests/golden`); the README's oracle section lists the versions."""
 
 CASE_KEYS: dict[str, tuple[str, str]] = {
     "{net}/W{i}": ("(d_i, d_{i+1}); model: (M, d_i, d_{i+1})", "weights of layer i, applied as h @ W"),
