@@ -151,8 +151,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("files", nargs="+")
     p.add_argument("--rtol", type=tolerance, default=1e-13, help="a finite number >= 0 (default 1e-13)")
     p = sub.add_parser("golden", help="regenerate the golden files")
-    p.add_argument("directory", nargs="?", default="tests/golden",
-                   help="where to write them (default tests/golden, from the current directory)")
+    p.add_argument("directory", nargs="?", default=None,
+                   help="where to write them, created if need be (default tests/golden of the current directory, "
+                        "which must exist: run it from the checkout's root)")
     sub.add_parser("keys", help="print the case and output keys as markdown tables")
     args = parser.parse_args(argv)
 
@@ -224,7 +225,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             status = max(status, 1 if problems else 0)
         return status
     if args.command == "golden":
-        directory = Path(args.directory)
+        directory = Path("tests/golden" if args.directory is None else args.directory)
+        if args.directory is None and not directory.is_dir():  # not in the checkout: make no tests/golden here
+            parser.error(f"golden: no {directory} in {Path.cwd()}; run it from the checkout's root or name a directory")
         if any(p.exists() and not p.is_dir() for p in (directory, *directory.parents)):
             parser.error(f"golden: {directory}: a file is in the way of the directory")
         for path in oracle.write_golden(directory):

@@ -136,3 +136,15 @@ def test_cli_check_refuses_an_invalid_case_as_verify_does(tmp_path, capsys):
     assert oracle.main(["check", str(case_path), str(theirs)]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"error: {case_path}: invalid oracle case:") and "s0: expected float64, got float32" in err
+
+
+def test_cli_golden_writes_into_the_default_directory_only_where_it_exists(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # outside the checkout: no tests/golden here
+    with pytest.raises(SystemExit) as info:
+        oracle.main(["golden"])
+    assert info.value.code == 2 and "golden: no tests/golden in" in capsys.readouterr().err
+    assert not (tmp_path / "tests").exists()
+    (tmp_path / "tests" / "golden").mkdir(parents=True)
+    assert oracle.main(["golden"]) == 0
+    assert sorted(p.stem for p in (tmp_path / "tests" / "golden").glob("*.npz")) == sorted(oracle.GOLDEN_CASES)
+    assert oracle.main(["golden", "elsewhere/new"]) == 0 and len(list((tmp_path / "elsewhere/new").glob("*"))) == 4
