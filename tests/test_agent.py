@@ -297,6 +297,8 @@ class Altered(gym.Wrapper):
         (2, lambda o: (o[0], None, *o[2:]), (), r"step 2: env.step: reward: expected a real numeric array, got None"),
         (1, lambda o: (*o[:4], {"in_goal": "yes"}), (), r"step 1: env.step: info\['in_goal'\]: expected a bool"),
         (1, lambda o: (*o[:4], {"in_goal": np.nan}), (), r"info\['in_goal'\]: expected a bool, got nan"),
+        (1, lambda o: (*o[:4], {"in_goal": 2}), (), r"info\['in_goal'\]: expected a bool, got 2"),  # not 0 or 1
+        (1, lambda o: (*o[:4], {"in_goal": np.int64(-1)}), (), r"info\['in_goal'\]: expected a bool, got np.int64"),
         (4, lambda o: o, ("height",), r"step 1: env.step: info: expected the task's info entries \['height'\]"),
         (1, lambda o: (*o[:4], {"height": "tall"}), ("height",), r"step 1: env.step: info\['height'\]: expected a"),
     ],
@@ -466,7 +468,7 @@ def test_the_policy_step_is_adam_ascent_on_j_minus_the_squash_penalty():
     """Its update is Adam's on -(dJ - dP), with dJ from BPTT and dP from `squash_penalty` (each checked
     against finite differences elsewhere); and a small first step from a fresh Adam state raises J - P."""
     agent, s0 = ready_agent()
-    cfg = dataclasses.replace(agent.config, squash_penalty=0.5)
+    cfg = dataclasses.replace(agent.config, squash_penalty=0.5, policy_lr=1e-3, value_lr=3e-2)  # lrs apart
     out, cache = ucb_rollout(agent.policy, agent.model, agent.value, s0, **cfg.rollout_kwargs)
     dJ, _ = ucb_rollout_backward(agent.policy, agent.model, agent.value, out, cache)
     P, dP = squash_penalty(agent.policy, s0, cfg.squash_penalty)

@@ -197,6 +197,9 @@ def test_agent_rejects_an_integer_action_box_and_an_env_with_other_bounds():
     agent = DOVE(env.observation_space, spaces.Box(-0.1, 0.1, (1,), np.float32), SMALL)
     with pytest.raises(ValueError, match=r"env action_space: expected the agent's bounds \[-0.1\]..\[0.1\]"):
         agent.train(env, 1)
+    agent = DOVE(env.observation_space, spaces.Box(-2.0, 1.0, (1,), np.float32), SMALL)  # the env's low, not high
+    with pytest.raises(ValueError, match=r"env action_space: expected the agent's bounds \[-2.\]..\[1.\]"):
+        agent.train(env, 1)
 
 
 def test_agent_misuse_gets_a_clear_error():

@@ -10,16 +10,18 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 from dove_ref import DOVE, Config
-from dove_ref.checkpoint import agent_state, load_checkpoint, save_checkpoint
+from dove_ref.checkpoint import agent_state, load_checkpoint, restore_agent, save_checkpoint
+from dove_ref.oracle_files import load_npz, save_npz
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
 from dove_ref.runs import VARIANTS, default_run_dir, keep_freed_memory, main, outcome, run, variant_config
 from dove_ref.sweep import main as sweep_main
-from dove_ref.sweep import sweep
+from dove_ref.sweep import plan, sweep
 from dove_ref.tasks import TASKS, Task, get_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -798,3 +800,55 @@ def test_ctrl_c_says_how_to_go_on_resume_after_a_finished_episode_else_overwrite
                            f"command with --overwrite starts it in {out} again")
     finally:
         signal.signal(signal.SIGINT, handler)
+
+
+# --- checks that a mutation test of the run plumbing found untested ---------------------------------------------
+def _drop_the_task_from_the_checkpoint(run_dir: Path) -> None:
+    """As a checkpoint written before checkpoints held their task: only summary.json names it."""
+    arrays = load_npz(run_dir / "checkpoint.npz")
+    del arrays["task"]
+    save_npz(run_dir / "checkpoint.npz", arrays)
+
+
+def test_a_resume_of_an_older_checkpoint_reads_its_task_from_the_summary(tmp_path, capsys):
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    _drop_the_task_from_the_checkpoint(tmp_path)
+    other = dataclasses.replace(task, name="sparse_pendulum_renamed")
+    with pytest.raises(SystemExit) as stop:
+        main(other, [*tiny_argv(tmp_path, episodes=2), "--resume"])
+    assert stop.value.code == 2
+    assert "holds a run of sparse_pendulum, not sparse_pendulum_renamed" in capsys.readouterr().err
+
+
+def test_a_sweep_plan_reads_an_older_checkpoints_task_from_the_summary(tmp_path):
+    sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)
+    _drop_the_task_from_the_checkpoint(tmp_path / "dve-seed0")
+    saved = dataclasses.asdict(read_config(tmp_path / "dve-seed0"))
+    same = {k: v for k, v in saved.items() if k != "seed"}  # the run's Config for the car: only the task differs
+    assert plan("sparse_pendulum", ["dve"], [0], tmp_path, same)[0][3] == "skip"
+    with pytest.raises(ValueError, match=r"dve-seed0: a run of sparse_pendulum, not sparse_mountain_car\. Give"):
+        plan("sparse_mountain_car", ["dve"], [0], tmp_path, same)
+
+
+@pytest.mark.parametrize("version", [0, 2])
+def test_a_checkpoint_of_another_version_is_refused(version):
+    env = gym.make("Pendulum-v1")
+    state = agent_state(DOVE(env.observation_space, env.action_space, Config(**TINY)))
+    state["checkpoint_version"] = np.array(version)
+    with pytest.raises(ValueError, match=f"checkpoint: expected version 1, got {version}"):
+        restore_agent(state, env.observation_space, env.action_space)
+
+
+def test_resume_and_overwrite_together_is_a_usage_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(tiny_task(), [*tiny_argv(tmp_path), "--resume", "--overwrite"])
+    assert stop.value.code == 2
+    message = "--resume continues the run in --out and --overwrite replaces it: give one of them"
+    assert message in capsys.readouterr().err
+
+
+def test_a_metrics_line_without_an_episode_is_no_record(tmp_path):
+    (tmp_path / "metrics.jsonl").write_text('{"episode": 1}\n{"return": 3}\n')
+    with pytest.raises(ValueError, match="line 2: expected an episode's record, an object with an 'episode'"):
+        read_records(tmp_path)
