@@ -266,7 +266,7 @@ class DOVE:
 
         A record holds episode (1-based), return, steps, goal_steps, mean_<key> for `info_keys`, model_loss, J,
         sigma, value_loss, explained_variance (value.explained_variance of V on fresh UCB targets after the
-        episode's B iterations; near 1 for a flat V too if they spread less than value_std_floor), s0_at_bounds
+        episode's B iterations; near 1 for a flat V too if they spread much less than value_std_floor), s0_at_bounds
         (the fraction of the last batch's s0 with a coordinate on or beyond a bound of the observation Box),
         value_loop_gain (value.value_loop_gain on that batch; both with V's own V(s_T), also where the targets
         use the slow copy V') and seconds; `on_episode(record)` is called after each.

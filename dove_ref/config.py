@@ -54,9 +54,9 @@ class Config:
     perturb_scale: float = 2.0
     """Initial conditions: s0 = s + perturb_scale * spread * N(0, 1), s from memory (Algorithm 1), then
     mapped by the task's projection if it has one (the pendulum's: onto the unit circle, its velocity left
-    unbounded), else clipped to the observation Box (DOVE.initial_states). Ours: on the sparse pendulum
-    (squash_penalty 0.01, no projection) 1.0 left seeds 1 and 4 without reward for 8 episodes; 2.0 found it
-    in all 5 seeds by episode 4."""
+    unbounded), else clipped to the observation Box (DOVE.initial_states). Ours: on the sparse pendulum,
+    measured before it had its projection (squash_penalty 0.01), 1.0 left seeds 1 and 4 without reward for 8
+    episodes; 2.0 found it in all 5 seeds by episode 4."""
     perturb_floor: float = 0.05
     """spread = max(std(memory), perturb_floor * observation scale), so a memory of one state at rest
     still gives initial conditions around it (observation scale: half the Box range, or 1 if infinite)."""

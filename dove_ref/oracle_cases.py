@@ -161,7 +161,7 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
     model_in, model_out = None if n is None or m is None else n + m, None if n is None else n + 1
     # n, m, M are read off s0, the policy's last W, the model's W0: say so, as one wrong key shows everywhere
     n_from, m_from = "n from s0", f"m from policy/W{_layers(policy) - 1}"
-    dims = {"policy": (n, m, None, (n_from, "m")), "value": (n, 1, None, (n_from, "1")),
+    dims = {"policy": (n, m, None, (n_from, "m")), "value": (n, 1, None, (n_from, "V is scalar")),
             "model": (model_in, model_out, M, (f"n + m, {n_from}, {m_from}", f"n + 1, {n_from}"))}
     for net, (d_in, d_out, members, sources) in dims.items():
         problems += _check_net(net_params(case, net), net, d_in, d_out, members, sources)
@@ -205,13 +205,17 @@ def _check_net(params: Params, net: str, d_in: int | None, d_out: int | None, me
             problems.append(f"{net}/W{i}: input size {W.shape[-2]} != output size of {net}/W{i - 1}")
     first, last = params.get("W0"), params.get(f"W{k - 1}")
     if first is not None and d_in is not None and np.shape(first)[-2:-1] != (d_in,):
-        problems.append(f"{net}/W0: expected input size {d_in} ({sources[0]}), got shape {np.shape(first)}; W is "
-                        "(d_in, d_out), applied as h @ W (torch's nn.Linear.weight is W.T)")
+        transposed = np.shape(first)[-1] == d_in  # as torch's nn.Linear stores it
+        layout = "; W is (d_in, d_out), applied as h @ W (torch's nn.Linear.weight is W.T)" if transposed else ""
+        problems.append(f"{net}/W0: expected input size {d_in} ({sources[0]}), got shape {np.shape(first)}{layout}")
     if last is not None and d_out is not None and np.shape(last)[-1:] != (d_out,):
         problems.append(f"{net}/W{k - 1}: expected output size {d_out} ({sources[1]}), got shape {np.shape(last)}")
     for key, W, axis, size in (("in_mean", first, -2, d_in), ("in_std", first, -2, d_in),
                                ("out_mean", last, -1, d_out), ("out_std", last, -1, d_out)):
-        size = np.shape(W)[axis] if size is None and np.ndim(W) >= 2 else size  # unknown from s0, policy: W's
+        own = np.shape(W)[axis] if np.ndim(W) >= 2 else None
+        if size is not None and own is not None and own != size:  # W's size is wrong, and named above
+            continue
+        size = own if size is None else size
         if key in params and size is not None and np.shape(params[key]) != (size,):
             problems.append(f"{net}/{key}: expected shape {(size,)}, got {np.shape(params[key])}")
     for key in _ACTIVATION_KEYS:

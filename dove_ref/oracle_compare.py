@@ -46,6 +46,8 @@ def select(expected: Mapping[str, np.ndarray], keys: Iterable[str]) -> dict[str,
     """The entries of `expected` whose key matches one of `keys`, fnmatch patterns such as "eta" or "dJ/*".
 
     ValueError if a pattern matches no key (a typo would otherwise compare nothing and pass)."""
+    if not isinstance(expected, Mapping):
+        raise ValueError(f"select expected: expected a mapping of output keys to arrays, got {type(expected).__name__}")
     # a bare "dJ/*" would be taken letter by letter
     patterns = list(keys) if isinstance(keys, Iterable) and not isinstance(keys, str) else []
     if not patterns or not all(isinstance(p, str) for p in patterns):
@@ -154,6 +156,6 @@ def compare(
         lines += ["", f"shape mismatches ({len(shapes)}):", *shapes]
     if dtypes:
         lines += ["", f"dtype mismatches ({len(dtypes)}):", *dtypes]
-    if bad == len(expected) > 1:  # more often two cases than a wrong implementation of every key
+    if len(failing) == len(expected) > 1:  # every key present and of its shape, none near: more often two cases
         lines += ["", "every key differs: were these outputs computed from this case (its seed and sizes)?"]
     raise AssertionError("\n".join(lines))

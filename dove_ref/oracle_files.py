@@ -29,6 +29,10 @@ __all__ = ["EXPECTED_PREFIX", "export", "load", "load_npz", "main", "save_npz"]
 EXPECTED_PREFIX = "expected/"
 """In an exported file, `evaluate`'s outputs are stored as `expected/{output key}`."""
 
+GOLDEN_DIR = Path(__file__).resolve().parents[1] / "tests" / "golden"
+"""Where `golden` writes by default: the checkout's tests/golden, beside this package (an editable install);
+an installed copy has none, and then `golden` needs a directory."""
+
 
 # --- files ---------------------------------------------------------------------------------------------
 def save_npz(path: str | Path, arrays: Mapping[str, np.ndarray]) -> None:
@@ -118,7 +122,7 @@ def _load_expected(path: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarr
 
 def _patterns(text: str) -> list[str]:
     """--only's value: comma-separated key patterns, none empty."""
-    patterns = text.split(",")
+    patterns = [pattern.strip() for pattern in text.split(",")]
     if not all(patterns):
         raise argparse.ArgumentTypeError(f"expected comma-separated key patterns such as eta,dJ/*, got {text!r}")
     return patterns
@@ -152,8 +156,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--rtol", type=tolerance, default=1e-13, help="a finite number >= 0 (default 1e-13)")
     p = sub.add_parser("golden", help="regenerate the golden files")
     p.add_argument("directory", nargs="?", default=None,
-                   help="where to write them, created if need be (default tests/golden of the current directory, "
-                        "which must exist: run it from the checkout's root)")
+                   help="where to write them, created if need be (default: the checkout's tests/golden, beside "
+                        "dove_ref, if there is one)")
     sub.add_parser("keys", help="print the case and output keys as markdown tables")
     args = parser.parse_args(argv)
 
@@ -164,7 +168,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       gamma=args.gamma, beta=args.beta, eps_sigma=args.eps_sigma,
                                       squash_penalty=args.squash_penalty)
         except ValueError as err:  # a scalar out of its range (beta < 0, gamma >= 1, ...): check_case names it
-            export_parser.error(str(err).replace(":\n  ", ": ").replace("\n  ", "; "))
+            problems = str(err).split("\n  ")[1:]  # "invalid oracle case:\n  gamma: expected ..." per key
+            export_parser.error("; ".join(f"argument --{p}" for p in problems))
         try:
             export(args.out, case)
         except OSError as err:  # no such directory, a directory, no permission: a wrong option, like the others
@@ -180,7 +185,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ValueError as err:
                 raise ValueError(f"{args.case}: {err}") from err
             if args.only is not None:
-                expected = select(expected, args.only)
+                try:
+                    expected = select(expected, args.only)
+                except ValueError as err:
+                    raise ValueError(f"--only{str(err).removeprefix('keys')}") from err
             theirs = _opened(args.theirs, "an .npz of output keys", load_npz)
             if any(key.startswith(EXPECTED_PREFIX) for key in theirs):
                 raise ValueError(f"{args.theirs} holds {EXPECTED_PREFIX}* keys: an exported case, not an "
@@ -225,9 +233,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             status = max(status, 1 if problems else 0)
         return status
     if args.command == "golden":
-        directory = Path("tests/golden" if args.directory is None else args.directory)
-        if args.directory is None and not directory.is_dir():  # not in the checkout: make no tests/golden here
-            parser.error(f"golden: no {directory} in {Path.cwd()}; run it from the checkout's root or name a directory")
+        directory = GOLDEN_DIR if args.directory is None else Path(args.directory)
+        if args.directory is None and not directory.is_dir():  # an installed dove_ref: no checkout to write into
+            parser.error(f"golden: no {directory} (dove_ref is not run from a checkout); name a directory")
         if any(p.exists() and not p.is_dir() for p in (directory, *directory.parents)):
             parser.error(f"golden: {directory}: a file is in the way of the directory")
         for path in oracle.write_golden(directory):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dove_ref.checks import is_int
+from dove_ref.checks import is_int, is_real
 from dove_ref.mlp import Params, init_mlp, trainable_keys
 from dove_ref.oracle_cases import Case, check_case
 
@@ -44,6 +44,9 @@ def random_case(
                          ("value_hidden", value_hidden)):
         if widths is not None and not (isinstance(widths, tuple) and all(is_int(w) and w >= 1 for w in widths)):
             raise ValueError(f"random_case: expected {name} to be a tuple of integers >= 1, got {widths!r}")
+    for name, given in (("gamma", gamma), ("beta", beta), ("eps_sigma", eps_sigma), ("squash_penalty", squash_penalty)):
+        if given is not None and not is_real(given):  # a string or a bool would be cast without a word
+            raise ValueError(f"random_case: expected {name} to be a number or None, got {given!r}")
     rng = np.random.default_rng(seed)
 
     def network(sizes: tuple[int, ...], act: str, out_act: str, members: int | None,
@@ -61,6 +64,7 @@ def random_case(
 
     def scalar(given: float | None, drawn: float) -> np.ndarray:  # drawn even if given: the other draws stay
         return np.array(drawn if given is None else given, dtype=np.float64)
+
 
     nets = {
         "policy": network((n, *pick(policy_hidden, hidden), m), pick(policy_activation, activation), "tanh",

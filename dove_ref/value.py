@@ -68,8 +68,8 @@ def explained_variance(v: np.ndarray, target: np.ndarray, std_floor: float) -> f
     gives a finite number. 1: V tracks its targets; about 0 (or below), when the targets spread more than
     std_floor: V is flat over the states, e.g. with every tanh unit of a hidden layer saturated, and carries
     nothing past the horizon T. Targets that spread less than std_floor give even a flat V about
-    1 - (std(target) / std_floor)^2, near 1: read it with the targets' spread. Ours, as CleanRL's PPO logs
-    it for its critic.
+    1 - (std(target) / std_floor)^2, near 1 when they spread much less: read it with the targets' spread.
+    Ours, as CleanRL's PPO logs it for its critic.
     """
     v, target = as_f64(v, "explained_variance v"), as_f64(target, "explained_variance target")
     if v.shape != target.shape or v.ndim != 1 or v.size == 0:  # no targets have no variance: NaN

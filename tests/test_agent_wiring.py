@@ -192,7 +192,7 @@ def _changed(value: object) -> list[object]:
     if isinstance(value, int):
         return [value + 1]
     if isinstance(value, float):
-        return [1.0] if value == np.inf else [value * 2, value / 2]
+        return [1.0] if value == np.inf else [value * 2, value / 2] if value else [0.5]
     if isinstance(value, tuple):
         return [tuple(w + 1 for w in value)]
     if isinstance(value, str):

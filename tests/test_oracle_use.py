@@ -3,10 +3,12 @@ and messages that point at the cause (a case from another seed, a transposed wei
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from dove_ref import oracle
+from dove_ref import oracle, oracle_files
 
 ROLLOUT_KEYS = ["eta", "mu", "sigma", "ucb", "J", "dJ/*"]
 
@@ -62,6 +64,10 @@ def test_compare_asks_about_the_case_when_every_key_differs():
         oracle.compare(expected, other)
     assert str(info.value).endswith("every key differs: were these outputs computed from this case (its seed and "
                                     "sizes)?")
+    for partial in ({}, {k: v.astype(np.float32) for k, v in other.items()}):  # a cast or a file, not the case
+        with pytest.raises(AssertionError) as info:
+            oracle.compare(expected, partial)
+        assert "every key differs" not in str(info.value)
     wrong_eta = {**expected, "eta": expected["eta"] + 1.0}
     with pytest.raises(AssertionError) as info:
         oracle.compare(expected, wrong_eta)
@@ -75,6 +81,8 @@ def test_check_case_says_where_it_read_the_sizes_it_expects():
     message = str(info.value)
     assert "policy/W0: expected input size 2 (n from s0), got shape (3, 5)" in message
     assert "model/W0: expected input size 4 (n + m, n from s0, m from policy/W1), got shape (3, 5, 5)" in message
+    assert "in_mean" not in message and "in_std" not in message  # they agree with their weights: s0 is what differs
+    assert "nn.Linear" not in message  # no weight here looks transposed
 
 
 def test_check_case_names_the_layout_of_a_transposed_weight():
@@ -101,9 +109,10 @@ def test_cli_export_fixes_the_scalars_it_is_given(tmp_path, scalars):
 
 
 @pytest.mark.parametrize(("flags", "message"), [
-    (["--beta", "-1"], "beta: expected a value >= 0, got -1.0"),
-    (["--gamma", "1"], "gamma: expected a value in [0, 1), got 1.0"),
-    (["--eps_sigma", "nan"], "eps_sigma: expected finite values, got nan"),
+    (["--beta", "-1"], "argument --beta: expected a value >= 0, got -1.0"),
+    (["--gamma", "1"], "argument --gamma: expected a value in [0, 1), got 1.0"),
+    (["--eps_sigma", "nan"], "argument --eps_sigma: expected finite values, got nan"),
+    (["--gamma", "1", "--beta", "-1"], "argument --gamma: expected a value in [0, 1), got 1.0; argument --beta: "),
 ])
 def test_cli_export_refuses_a_scalar_out_of_its_range(tmp_path, capsys, flags, message):
     with pytest.raises(SystemExit) as info:
@@ -120,8 +129,9 @@ def test_cli_check_only_compares_the_matching_keys(tmp_path, capsys):
     assert oracle.main(["check", str(case_path), str(theirs), "--only", ",".join(ROLLOUT_KEYS)]) == 0
     assert capsys.readouterr().out.startswith(f"OK: {len(rollout_outputs(expected))} keys match (worst: ")
     assert oracle.main(["check", str(case_path), str(theirs)]) == 1
-    assert oracle.main(["check", str(case_path), str(theirs), "--only", "eta,L_valu"]) == 2
-    assert "no key of expected matches 'L_valu'" in capsys.readouterr().err
+    assert oracle.main(["check", str(case_path), str(theirs), "--only", "eta, L_valu"]) == 2
+    assert "error: --only: no key of expected matches 'L_valu'" in capsys.readouterr().err
+    assert oracle.main(["check", str(case_path), str(theirs), "--only", "eta, mu"]) == 0  # spaces after commas
     with pytest.raises(SystemExit):
         oracle.main(["check", str(case_path), str(theirs), "--only", "eta,,mu"])
     assert "argument --only: expected comma-separated key patterns" in capsys.readouterr().err
@@ -138,13 +148,33 @@ def test_cli_check_refuses_an_invalid_case_as_verify_does(tmp_path, capsys):
     assert err.startswith(f"error: {case_path}: invalid oracle case:") and "s0: expected float64, got float32" in err
 
 
-def test_cli_golden_writes_into_the_default_directory_only_where_it_exists(tmp_path, capsys, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # outside the checkout: no tests/golden here
+def test_cli_golden_writes_into_the_checkouts_directory_by_default_whatever_the_cwd(tmp_path, capsys, monkeypatch):
+    checkout = tmp_path / "checkout" / "tests" / "golden"  # stands in for dove_ref's own checkout
+    monkeypatch.setattr(oracle_files, "GOLDEN_DIR", checkout)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "tests" / "golden").mkdir(parents=True)  # another project's golden files, not ours to write
     with pytest.raises(SystemExit) as info:
-        oracle.main(["golden"])
-    assert info.value.code == 2 and "golden: no tests/golden in" in capsys.readouterr().err
-    assert not (tmp_path / "tests").exists()
-    (tmp_path / "tests" / "golden").mkdir(parents=True)
+        oracle.main(["golden"])  # no checkout beside dove_ref: an installed copy
+    assert info.value.code == 2 and f"golden: no {checkout} (dove_ref is not run from a checkout)" in \
+        capsys.readouterr().err
+    checkout.mkdir(parents=True)
     assert oracle.main(["golden"]) == 0
-    assert sorted(p.stem for p in (tmp_path / "tests" / "golden").glob("*.npz")) == sorted(oracle.GOLDEN_CASES)
-    assert oracle.main(["golden", "elsewhere/new"]) == 0 and len(list((tmp_path / "elsewhere/new").glob("*"))) == 4
+    assert sorted(p.stem for p in checkout.glob("*.npz")) == sorted(oracle.GOLDEN_CASES)
+    assert list((tmp_path / "tests" / "golden").iterdir()) == []
+    assert oracle.main(["golden", "elsewhere/new"]) == 0
+    assert len(list((tmp_path / "elsewhere" / "new").glob("*.npz"))) == len(oracle.GOLDEN_CASES)
+
+
+def test_the_default_golden_directory_is_this_checkouts():
+    assert oracle_files.GOLDEN_DIR == Path(__file__).resolve().parent / "golden"
+
+
+@pytest.mark.parametrize(("name", "value"), [("gamma", "0.5"), ("beta", True), ("eps_sigma", [1e-3])])
+def test_random_case_refuses_a_scalar_that_is_no_number(name, value):
+    with pytest.raises(ValueError, match=f"random_case: expected {name} to be a number or None, got"):
+        small_case(0, **{name: value})
+
+
+def test_select_names_an_argument_that_is_no_mapping():
+    with pytest.raises(ValueError, match="select expected: expected a mapping"):
+        oracle.select(None, ["eta"])

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from dove_ref import DOVE, Config
-from dove_ref.checkpoint import agent_state, load_checkpoint, restore_agent, save_checkpoint
+from dove_ref.checkpoint import CHECKPOINT_VERSION, agent_state, load_checkpoint, restore_agent, save_checkpoint
 from dove_ref.oracle_files import load_npz, save_npz
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import read_config, read_records
@@ -831,12 +831,12 @@ def test_a_sweep_plan_reads_an_older_checkpoints_task_from_the_summary(tmp_path)
         plan("sparse_mountain_car", ["dve"], [0], tmp_path, same)
 
 
-@pytest.mark.parametrize("version", [0, 2])
+@pytest.mark.parametrize("version", [CHECKPOINT_VERSION - 1, CHECKPOINT_VERSION + 1])
 def test_a_checkpoint_of_another_version_is_refused(version):
     env = gym.make("Pendulum-v1")
     state = agent_state(DOVE(env.observation_space, env.action_space, Config(**TINY)))
     state["checkpoint_version"] = np.array(version)
-    with pytest.raises(ValueError, match=f"checkpoint: expected version 1, got {version}"):
+    with pytest.raises(ValueError, match=f"checkpoint: expected version {CHECKPOINT_VERSION}, got {version}"):
         restore_agent(state, env.observation_space, env.action_space)
 
 
