@@ -213,11 +213,10 @@ def _check_net(params: Params, net: str, d_in: int | None, d_out: int | None, me
     for key, W, axis, size in (("in_mean", first, -2, d_in), ("in_std", first, -2, d_in),
                                ("out_mean", last, -1, d_out), ("out_std", last, -1, d_out)):
         own = np.shape(W)[axis] if np.ndim(W) >= 2 else None
-        if size is not None and own is not None and own != size:  # W's size is wrong, and named above
-            continue
-        size = own if size is None else size
-        if key in params and size is not None and np.shape(params[key]) != (size,):
-            problems.append(f"{net}/{key}: expected shape {(size,)}, got {np.shape(params[key])}")
+        want = own if size is None else size
+        # own not in (None, want): W's size is wrong and named above, and the normaliser is not blamed for it
+        if key in params and want is not None and own in (None, want) and np.shape(params[key]) != (want,):
+            problems.append(f"{net}/{key}: expected shape {(want,)}, got {np.shape(params[key])}")
     for key in _ACTIVATION_KEYS:
         if key in params and (np.shape(params[key]) != () or str(params[key]) not in ACTIVATIONS):
             problems.append(f"{net}/{key}: expected a 0-d string in {sorted(ACTIVATIONS)}, got {params[key]!r}")

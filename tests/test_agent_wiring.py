@@ -22,10 +22,7 @@ from dove_ref.ensemble import refit_normalizers
 from dove_ref.mlp import ACTIVATIONS
 from tests.builders import TINY_AGENT as TINY
 from tests.builders import ready_agent
-
-
-def pendulum() -> gym.Env:
-    return gym.make("Pendulum-v1")
+from tests.test_agent import pendulum
 
 
 # --- one episode's offline phase ---------------------------------------------------------------------------

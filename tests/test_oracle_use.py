@@ -9,13 +9,9 @@ import numpy as np
 import pytest
 
 from dove_ref import oracle, oracle_files
+from tests.test_oracle import small_case
 
 ROLLOUT_KEYS = ["eta", "mu", "sigma", "ucb", "J", "dJ/*"]
-
-
-def small_case(seed: int = 0, **kwargs) -> oracle.Case:
-    sizes = {"n": 3, "m": 2, "M": 3, "B": 4, "T": 2, "hidden": (5,), "activation": "tanh", "batch": 3}
-    return oracle.random_case(seed, **{**sizes, **kwargs})
 
 
 def rollout_outputs(expected: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
