@@ -65,7 +65,6 @@ def random_case(
     def scalar(given: float | None, drawn: float) -> np.ndarray:  # drawn even if given: the other draws stay
         return np.array(drawn if given is None else given, dtype=np.float64)
 
-
     nets = {
         "policy": network((n, *pick(policy_hidden, hidden), m), pick(policy_activation, activation), "tanh",
                           None, 1.0, (0.5, 2.0)),

@@ -298,7 +298,7 @@ class Altered(gym.Wrapper):
         (1, lambda o: (*o[:4], {"in_goal": "yes"}), (), r"step 1: env.step: info\['in_goal'\]: expected a bool"),
         (1, lambda o: (*o[:4], {"in_goal": np.nan}), (), r"info\['in_goal'\]: expected a bool, got nan"),
         (1, lambda o: (*o[:4], {"in_goal": 2}), (), r"info\['in_goal'\]: expected a bool, got 2"),  # not 0 or 1
-        (1, lambda o: (*o[:4], {"in_goal": np.int64(-1)}), (), r"in_goal'\]: expected a bool, got (np.int64\()?-1"),
+        (1, lambda o: (*o[:4], {"in_goal": np.int64(-1)}), (), r"in_goal'\]: expected a bool, got np\.int64\(-1\)"),
         (4, lambda o: o, ("height",), r"step 1: env.step: info: expected the task's info entries \['height'\]"),
         (1, lambda o: (*o[:4], {"height": "tall"}), ("height",), r"step 1: env.step: info\['height'\]: expected a"),
     ],

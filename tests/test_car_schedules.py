@@ -1,7 +1,6 @@
 """examples/car_schedules.py: bang-bang schedules of the sparse mountain car, and a run's first push."""
 
 import dataclasses
-import json
 import re
 import shutil
 import subprocess
@@ -17,6 +16,7 @@ from dove_envs.sparse_mountain_car import START_POSITION
 
 from dove_ref.config import Config
 from dove_ref.mlp import predict
+from dove_ref.run_files import append_record, write_records
 from dove_ref.runs import run
 from tests.builders import load_example
 from tests.test_runs import records, tiny_task
@@ -197,8 +197,7 @@ def test_a_metrics_line_past_the_checkpoint_is_not_read_as_an_episode(car_run, t
     """A run stopped after a metrics line but before its checkpoint: the script reads the checkpoint's episodes."""
     shutil.copytree(car_run, tmp_path / "run")
     extra = {**records(car_run)[-1], "episode": len(records(car_run)) + 1, "steps": 7}
-    with open(tmp_path / "run" / "metrics.jsonl", "a") as f:
-        f.write(json.dumps(extra) + "\n")
+    append_record(tmp_path / "run" / "metrics.jsonl", extra)
     agent, steps = load_schedules().load_car_run(tmp_path / "run")
     assert steps == [record["steps"] for record in records(car_run)] and len(steps) == agent.episode == 3
 
@@ -209,7 +208,7 @@ def test_steps_per_episode_that_do_not_add_up_to_the_memory_are_refused(car_run,
     shutil.copytree(car_run, tmp_path / "run")
     rows = records(car_run)
     rows[0] = {k: v for k, v in rows[0].items() if k != "steps"} if steps is None else {**rows[0], "steps": steps}
-    (tmp_path / "run" / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    write_records(tmp_path / "run" / "metrics.jsonl", rows)
     with pytest.raises(SystemExit):
         load_schedules().main([str(tmp_path / "run")])
     assert "metrics.jsonl's steps per episode" in capsys.readouterr().err
