@@ -56,7 +56,6 @@ Config must keep (any other field is read where it is used)."""
 Progress = Callable[[str, int, int], None]
 """on_progress(phase, done, total), called inside an episode ('collect', 'model', 'policy')."""
 
-
 RECORD_KEYS = ("episode", "return", "steps", "goal_steps", "model_loss", "J", "sigma", "value_loss",
                "explained_variance", "s0_at_bounds", "value_loop_gain", "seconds")
 """The keys of every record of `DOVE.train` (see its docstring), besides mean_<key> for its info_keys."""
@@ -291,9 +290,10 @@ class DOVE:
                 on_episode(record)
         return records
 
-    # --- the agent's whole state, for checkpoints ------------------------------------------------------
     def networks(self) -> dict[str, Params]:
+        """The parameters of the policy, V and the M particles, by name (checkpoint.save_checkpoint saves them)."""
         return {"policy": self.policy, "value": self.value, "model": self.model}
 
     def optimisers(self) -> dict[str, AdamState]:
+        """The Adam states of the same three, by the same names (the slow copy value_target has none)."""
         return {"policy": self.policy_opt, "value": self.value_opt, "model": self.model_opt}
