@@ -8,7 +8,7 @@
 
 `f` and `df` are the definitions. The in-place versions (tanh, swish, identity) do the same arithmetic
 on the blocks of `mlp`'s elementwise work without temporaries, so they give the same bits
-(tests/test_benchmark.py checks this against the definitions).
+(tests/test_mlp_fast_path.py checks this against the definitions).
 """
 
 from __future__ import annotations

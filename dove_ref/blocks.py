@@ -5,7 +5,7 @@ streams the array through memory and allocates a temporary as large (and fresh m
 fault in). On row blocks of at most BLOCK_ELEMENTS numbers, in place with one scratch buffer per
 thread, the chain runs in the L2 cache. Every element goes through the same operations whatever the
 blocking and whichever thread runs it, so the results are bit-for-bit those of the whole-array
-expressions (tests/test_benchmark.py checks this with one thread and with several).
+expressions (tests/test_mlp_fast_path.py checks this with one thread and with several).
 
 Threads (`set_threads`, 1 by default): the blocks are independent, and NumPy's ufuncs release the GIL,
 so n threads share them. It pays where transcendental ufuncs are slow against the matrix products:

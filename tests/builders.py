@@ -28,6 +28,18 @@ OUTPUT_ACTIVATIONS = ["identity", "tanh"]
 seeds = st.integers(0, 2**32 - 1)
 dims = st.integers(1, 4)
 hidden_sizes = st.lists(st.integers(1, 8), min_size=1, max_size=2).map(tuple)
+activations = st.sampled_from(HIDDEN_ACTIVATIONS)
+members = st.integers(1, 5)
+batches = st.integers(1, 6)
+horizons = st.integers(1, 5)
+# gamma = 0 exactly, or >= 0.01: a gamma of 1e-55 makes gamma^t terms that no finite difference resolves.
+# gamma = 0 (J from r_0 alone: no gradient through time) in about 1 example in 10, not in 1 in 4 as a one_of
+# of it would give, so that most examples back-propagate through every step
+gammas = st.sampled_from(range(10)).flatmap(  # integers(0, 9) would favour 0 (about 1 in 5)
+    lambda k: st.just(0.0) if k == 0 else st.just(0.99) if k == 1 else st.floats(0.01, 0.999))
+positive_betas = st.floats(0.1, 5.0)
+eps_sigmas = st.sampled_from([1e-8, 1e-6])
+
 TINY_AGENT = Config(
     K=2, N=25, B=3, M=3, T=3, batch_size=8, model_steps=5, model_batch_size=16,
     model_hidden=(8, 8), policy_hidden=(8,), value_hidden=(8,),
@@ -115,7 +127,9 @@ class KinkWatch:
             self.crossed = True
 
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+ROOT = Path(__file__).resolve().parents[1]
+"""The checkout's root: README.md, examples/, envs/."""
+EXAMPLES = ROOT / "examples"
 
 
 def reference_forward(params, x):

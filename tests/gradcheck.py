@@ -28,6 +28,15 @@ FD_RESOLUTION = 1e-5
 resolves to RTOL: its rounding error was measured at ~1e-12 |f| (1e-16 per operation, amplified
 through a T-step rollout), 10x below RTOL * FD_RESOLUTION * |f|. See `assert_grad_close`."""
 
+FD = {"h": H4, "order": 4}
+"""The keyword arguments of the five-point stencil, which the gradient tests of networks and rollouts use. Its
+truncation error is O(h^4) ~ 1e-16 and its rounding error ~ 1e-16 |f| / h ~ 1e-12 |f|. The plain three-point
+stencil with h = 1e-6 has rounding ~ 1e-10 |f|, and a T-step rollout has |ucb| ~ 10 while the gradient of a
+saturated or width-1 layer can be 1e-5, which puts that rounding at the 1e-5 relative level, far above RTOL.
+Gradients are then compared at a scale of at least FD_RESOLUTION * |f| (`assert_grad_close`'s scale_floor),
+which matters only for degenerate examples (a width-1 dead relu model with a small gamma leaves a gradient of
+1e-7 next to |ucb| ~ 1); any gradient above 1e-5 |f| is held to RTOL relative to its own scale."""
+
 
 def rel_error(analytic: np.ndarray, numeric: np.ndarray) -> float:
     """max |a - n| / max(max |a|, max |n|): the worst entry's error relative to the gradient's scale.

@@ -20,9 +20,9 @@ from dove_ref.agent import FIXED_AT_INIT
 from dove_ref.checkpoint import agent_state
 from dove_ref.ensemble import refit_normalizers
 from dove_ref.mlp import ACTIVATIONS
+from tests.agent_envs import pendulum
 from tests.builders import TINY_AGENT as TINY
 from tests.builders import ready_agent
-from tests.test_agent import pendulum
 
 
 # --- one episode's offline phase ---------------------------------------------------------------------------

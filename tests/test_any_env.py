@@ -14,9 +14,8 @@ from dove_ref import Config
 from dove_ref.sweep import default_metrics, plan
 from dove_ref.sweep import main as sweep_main
 from dove_ref.tasks import TASKS, Task, get_task
-from tests.builders import load_example
-from tests.test_runs import ROOT, tiny_flags
-from tests.test_sweep import SET
+from tests.builders import ROOT, load_example
+from tests.run_helpers import SET, tiny_flags
 
 
 class ActionEnv(gymnasium.Env):

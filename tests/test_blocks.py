@@ -1,6 +1,6 @@
 """`blocks`: every row of every slice is visited once, with one or several threads, and a worker's
 failure reaches the caller. (That the activations give the same bits with threads is in
-tests/test_benchmark.py.)"""
+tests/test_mlp_fast_path.py.)"""
 
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ from dove_ref.runs import run
 from dove_ref.tasks import TASKS
 from tests.builders import load_example, seeds
 from tests.gradcheck import H4, RTOL, assert_grad_close, fd_scale_floor, numerical_vjp
-from tests.test_runs import records, tiny_task
+from tests.run_helpers import records, tiny_task
 
 
 def exact():

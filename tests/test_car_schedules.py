@@ -5,7 +5,6 @@ import re
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import dove_envs  # noqa: F401  (registers the envs)
@@ -18,10 +17,8 @@ from dove_ref.config import Config
 from dove_ref.mlp import predict
 from dove_ref.run_files import append_record, write_records
 from dove_ref.runs import run
-from tests.builders import load_example
-from tests.test_runs import records, tiny_task
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.builders import ROOT, load_example
+from tests.run_helpers import records, tiny_task
 
 
 def load_schedules():

@@ -1,5 +1,5 @@
-"""Tests shared by the three environments: registration, Gymnasium's env checker, argument errors, docs, frames and
-render_fps, and the task planes that the maps evaluate the agent on."""
+"""Tests shared by the three environments: registration, Gymnasium's env checker, rendering, observations, argument
+errors and docs. What their frames draw is in test_env_frames.py; the task planes, in test_maps.py."""
 
 from __future__ import annotations
 
@@ -10,10 +10,8 @@ import dove_envs
 import gymnasium as gym
 import numpy as np
 import pytest
-from dove_envs import hopper, hopper_body, render, sparse_mountain_car, sparse_pendulum
+from dove_envs import hopper, hopper_body, sparse_mountain_car, sparse_pendulum
 from gymnasium.utils.env_checker import check_env
-
-from dove_ref.tasks import TASKS
 
 EPISODE_STEPS = {
     "dove_envs/SparsePendulum-v0": 200,
@@ -260,68 +258,3 @@ def test_docstring_numbers_agree_with_the_code():
     masses = [hopper_body.capsule_mass_inertia(half, r)[0] for _, half, r, _, _ in hopper_body.LINKS.values()]
     assert "torso 3.665, thigh 4.058, leg 2.781, foot 5.316 kg" in doc
     np.testing.assert_allclose(masses, [3.665, 4.058, 2.781, 5.316], atol=6e-4)
-
-
-@pytest.mark.parametrize(
-    ("cls", "fps"),
-    [
-        (sparse_pendulum.SparsePendulumEnv, round(1 / sparse_pendulum.DT)),  # 20: dt 0.05 (Pendulum-v1 says 30)
-        (hopper.HopperEnv, round(1 / hopper_body.DT)),  # 125: 4 physics steps of 2 ms per env step
-        # MountainCarContinuous-v0 has no time step; 30 is the original's own render_fps.
-        (sparse_mountain_car.SparseMountainCarEnv, gym.make("MountainCarContinuous-v0").metadata["render_fps"]),
-    ],
-)
-def test_render_fps_plays_one_frame_per_env_step(cls, fps):
-    """A video recorded at render_fps frame per step plays in real time."""
-    assert cls.metadata["render_fps"] == fps
-
-
-def test_task_planes_map_their_points_to_the_envs_observations():
-    """The Figure 1 maps evaluate the agent at plane.to_obs(x, y): it must be the env's observation of (x, y)."""
-    th, thdot = np.array([0.0, 0.5, -3.0]), np.array([1.0, -2.0, 7.5])
-    np.testing.assert_allclose(TASKS["sparse_pendulum"].plane.to_obs(th, thdot),
-                               np.stack([np.cos(th), np.sin(th), thdot], axis=-1), rtol=0, atol=1e-15)
-    x, v = np.array([0.5, -1.0]), np.array([0.01, -0.05])
-    assert np.array_equal(TASKS["sparse_mountain_car"].plane.to_obs(x, v), [[0.5, 0.01], [-1.0, -0.05]])
-
-
-def test_task_planes_span_the_envs_state_ranges():
-    """A plane's ranges are the observation Box's bounds of its coordinates (theta, not observed, is (-pi, pi))."""
-    car, car_box = TASKS["sparse_mountain_car"].plane, sparse_mountain_car.SparseMountainCarEnv().observation_space
-    assert np.array_equal(np.float32([car.x_range, car.y_range]), np.stack([car_box.low, car_box.high], axis=-1))
-    pend, pend_box = TASKS["sparse_pendulum"].plane, sparse_pendulum.SparsePendulumEnv().observation_space
-    assert pend.x_range == (-np.pi, np.pi)
-    assert pend.y_range == (pend_box.low[2], pend_box.high[2]) == (-8.0, 8.0)
-
-
-def _red_pixels(env) -> tuple[np.ndarray, np.ndarray]:
-    rows, cols = np.nonzero(np.all(env.render() == render.RED, axis=-1))
-    assert rows.size > 0
-    return rows, cols
-
-
-@pytest.mark.parametrize("theta", [0.0, 0.5, -0.5, 2.5, np.pi])
-def test_pendulum_frame_draws_the_rod_at_its_angle(theta):
-    """As in Pendulum-v1, theta is counter-clockwise from upright: the rod's tip is at (-sin theta, cos theta)."""
-    env = sparse_pendulum.SparsePendulumEnv(render_mode="rgb_array")
-    env.reset(seed=0)
-    env.state = np.array([theta, 0.0])
-    rows, cols = _red_pixels(env)
-    height, width = env.render().shape[:2]
-    direction = np.array([cols.mean() + 0.5 - width / 2, height / 2 - rows.mean() - 0.5])  # from the pivot, y up
-    np.testing.assert_allclose(direction / np.linalg.norm(direction), [-np.sin(theta), np.cos(theta)], atol=0.02)
-
-
-def test_mountain_car_frame_draws_the_car_at_its_position_on_the_track():
-    """The red car moves right with x, and up with the track's height sin(3x)."""
-    env = sparse_mountain_car.SparseMountainCarEnv(render_mode="rgb_array")
-    env.reset(seed=0)
-    xs = [-1.1, -0.6, -0.1, 0.5]
-    centres = []
-    for x in xs:
-        env.state = np.array([x, 0.0])
-        rows, cols = _red_pixels(env)
-        centres.append((cols.mean(), rows.mean()))
-    cols, rows = np.array(centres).T
-    assert np.all(np.diff(cols) > 0)
-    assert np.array_equal(np.argsort(-rows), np.argsort(np.sin(3 * np.array(xs))))

@@ -9,9 +9,9 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.builders import ROOT
+
 SEED, EPISODES = 1, 3  # README: seed 1's DOVE run reaches the goal in episode 3, its DVE run never in 25
 
 

@@ -1,7 +1,9 @@
-"""dove_ref.maps: the Figure 1 maps over a plane of states, checked against the agent's networks state by state."""
+"""dove_ref.maps: the Figure 1 maps over a plane of states, checked against the agent's networks state by state,
+and the tasks' planes they are drawn on, against the envs' observations and state ranges."""
 
 import numpy as np
 import pytest
+from dove_envs import sparse_mountain_car, sparse_pendulum
 
 from dove_ref.maps import plane_maps, state_maps
 from dove_ref.mlp import forward
@@ -87,3 +89,21 @@ def test_compared_maps_share_the_range_of_their_finite_values():
     before = {"value": np.array([[1.0, np.nan], [3.0, -np.inf]]), "sigma": np.full((2, 2), np.nan)}
     after = {"value": np.array([[0.5, 2.0], [np.inf, 2.5]]), "sigma": np.full((2, 2), np.nan)}
     assert _shared_limits([before, after], ["value", "sigma"]) == {"value": (0.5, 3.0)}  # sigma: none finite
+
+
+def test_task_planes_map_their_points_to_the_envs_observations():
+    """The Figure 1 maps evaluate the agent at plane.to_obs(x, y): it must be the env's observation of (x, y)."""
+    th, thdot = np.array([0.0, 0.5, -3.0]), np.array([1.0, -2.0, 7.5])
+    np.testing.assert_allclose(TASKS["sparse_pendulum"].plane.to_obs(th, thdot),
+                               np.stack([np.cos(th), np.sin(th), thdot], axis=-1), rtol=0, atol=1e-15)
+    x, v = np.array([0.5, -1.0]), np.array([0.01, -0.05])
+    assert np.array_equal(TASKS["sparse_mountain_car"].plane.to_obs(x, v), [[0.5, 0.01], [-1.0, -0.05]])
+
+
+def test_task_planes_span_the_envs_state_ranges():
+    """A plane's ranges are the observation Box's bounds of its coordinates (theta, not observed, is (-pi, pi))."""
+    car, car_box = TASKS["sparse_mountain_car"].plane, sparse_mountain_car.SparseMountainCarEnv().observation_space
+    assert np.array_equal(np.float32([car.x_range, car.y_range]), np.stack([car_box.low, car_box.high], axis=-1))
+    pend, pend_box = TASKS["sparse_pendulum"].plane, sparse_pendulum.SparsePendulumEnv().observation_space
+    assert pend.x_range == (-np.pi, np.pi)
+    assert pend.y_range == (pend_box.low[2], pend_box.high[2]) == (-8.0, 8.0)

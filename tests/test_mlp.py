@@ -16,9 +16,7 @@ from hypothesis import strategies as st
 from dove_ref import mlp
 from dove_ref.normalizer import fit_normalizer, normalize_backward, normalize_forward
 from tests.builders import HIDDEN_ACTIVATIONS, OUTPUT_ACTIVATIONS, KinkWatch, dims, hidden_sizes, random_mlp, seeds
-from tests.gradcheck import H4, assert_grad_close, fd_scale_floor, numerical_param_vjp, numerical_vjp
-
-FD = {"h": H4, "order": 4}  # five-point stencil, see tests/gradcheck.py and tests/test_gradients.py
+from tests.gradcheck import FD, assert_grad_close, fd_scale_floor, numerical_param_vjp, numerical_vjp
 
 
 def check_mlp_gradients(params: mlp.Params, x: np.ndarray, rng: np.random.Generator) -> None:

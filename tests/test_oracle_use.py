@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dove_ref import oracle, oracle_files
-from tests.test_oracle import small_case
+from tests.oracle_helpers import small_case
 
 ROLLOUT_KEYS = ["eta", "mu", "sigma", "ucb", "J", "dJ/*"]
 

@@ -1,5 +1,5 @@
 """examples/random_baseline.py's command line and the flag readers it shares (its runs are tested in
-tests/test_runs.py)."""
+tests/test_example_scripts.py)."""
 
 from __future__ import annotations
 

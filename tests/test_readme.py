@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from dove_ref.config import Config, field_docs
-from tests.test_runs import TINY
+from tests.run_helpers import TINY
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
 

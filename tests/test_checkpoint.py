@@ -1,0 +1,172 @@
+"""Checkpoints: every RNG stream restored, a checkpoint that cannot be read or restored named, the Config kept in
+strict JSON, and the checks a mutation test of the run plumbing found untested."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from dove_ref import DOVE, Config
+from dove_ref.checkpoint import CHECKPOINT_VERSION, agent_state, load_checkpoint, restore_agent, save_checkpoint
+from dove_ref.oracle_files import load_npz, save_npz
+from dove_ref.run_files import read_config, read_records
+from dove_ref.runs import main, run
+from dove_ref.sweep import plan, sweep
+from tests.run_helpers import TINY, records, tiny_argv, tiny_task
+
+
+def rng_states(agent) -> dict[str, dict]:
+    """The state of every np.random.Generator among the agent's attributes (lists of them included)."""
+    states = {}
+    for name, value in vars(agent).items():
+        for i, rng in enumerate(value if isinstance(value, list) else [value]):
+            if isinstance(rng, np.random.Generator):
+                states[f"{name}[{i}]"] = rng.bit_generator.state
+    return states
+
+
+def test_a_checkpoint_restores_every_rng_stream_the_agent_holds(tmp_path):
+    """Every Generator of the agent comes back in the state it had, checkpointed or not: a stream left out
+    would not show in a resumed run on this env, whose start ignores the reset seed."""
+    task = tiny_task()
+    env = task.make_env()
+    agent = DOVE(env.observation_space, env.action_space, task.config)
+    agent.train(env, episodes=1)
+    save_checkpoint(agent, tmp_path / "checkpoint.npz", task=task.name)
+    restored = load_checkpoint(tmp_path / "checkpoint.npz", env.observation_space, env.action_space)
+    assert rng_states(restored) == rng_states(agent)
+    assert rng_states(restored) != rng_states(DOVE(env.observation_space, env.action_space, task.config))
+
+
+def test_a_checkpoint_that_cannot_be_read_is_an_error_naming_it(tmp_path, capsys):
+    task = tiny_task()
+    main(task, tiny_argv(tmp_path))
+    path = tmp_path / "checkpoint.npz"
+    whole = path.read_bytes()
+    for broken in (b"", whole[: len(whole) // 2]):  # empty; cut off while copied
+        path.write_bytes(broken)
+        with pytest.raises(SystemExit) as exit_info:
+            main(task, [*tiny_argv(tmp_path), "--resume"])
+        assert exit_info.value.code == 2
+        assert f"{path}: cannot be read as a checkpoint" in capsys.readouterr().err
+
+
+def test_a_checkpoint_with_a_corrupt_array_is_an_error_before_the_run(tmp_path, capsys):
+    """The Config and episode counter read, but a later member does not: found before training, not in it."""
+    import zipfile
+
+    task = tiny_task()
+    main(task, tiny_argv(tmp_path))
+    path = tmp_path / "checkpoint.npz"
+    with zipfile.ZipFile(path) as old:
+        members = {info.filename: old.read(info) for info in old.infolist()}
+    members["memory/s.npy"] = b"\x93NUMPY junk"
+    with zipfile.ZipFile(path, "w") as new:
+        for name, data in members.items():
+            new.writestr(name, data)
+    with pytest.raises(SystemExit) as exit_info:
+        main(task, [*tiny_argv(tmp_path), "--resume"])
+    assert exit_info.value.code == 2
+    assert f"{path}: cannot be read as a checkpoint" in capsys.readouterr().err
+    assert len(records(tmp_path)) == 1  # the run did not start
+
+
+def test_load_checkpoint_names_an_array_it_cannot_restore(tmp_path):
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    with np.load(tmp_path / "checkpoint.npz") as data:
+        state = {k: data[k] for k in data.files}
+    env = task.make_env()
+    w0 = state["policy/W0"]
+    for change, message in (
+            ({"policy/W0": w0[:-1]}, f"'policy/W0' is float64 {w0[:-1].shape}; expected float64 {w0.shape}"),
+            ({"policy/W0": np.full_like(w0, np.nan)}, "'policy/W0' holds NaN or inf; expected finite numbers"),
+            ({"memory/r": state["memory/r"][:-1]}, "memory's arrays differ in rows"),
+            ({"memory/s": state["memory/s"][:, :1]}, "'memory/s' is float64 (200, 1); expected float64 (rows, 3)"),
+            ({"opt/value/step": np.array(1.5)}, "'opt/value/step' is float64 (); expected int64 ()")):
+        bad = tmp_path / "bad.npz"
+        np.savez(bad, **{**state, **change})
+        with pytest.raises(ValueError, match="checkpoint: ") as err:
+            load_checkpoint(bad, env.observation_space, env.action_space)
+        assert f"{bad}: checkpoint: {message}" in str(err.value)
+    np.savez(bad, **{k: v for k, v in state.items() if k != "opt/model/v/W1"})
+    with pytest.raises(ValueError, match=r"no array 'opt/model/v/W1'; expected every array that agent_state writes"):
+        load_checkpoint(bad, env.observation_space, env.action_space)
+
+
+def test_config_json_is_strict_json_and_older_files_with_infinity_still_read(tmp_path):
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    text = (tmp_path / "config.json").read_text()
+
+    def refuse(name: str) -> None:
+        raise AssertionError(f"config.json holds {name}, which strict JSON has not")
+
+    assert json.loads(text, parse_constant=refuse)["perturb_cap"] == "inf"
+    assert read_config(tmp_path).perturb_cap == float("inf")
+    (tmp_path / "config.json").write_text(text.replace('"inf"', "Infinity"))  # as older runs wrote it
+    assert read_config(tmp_path) == dataclasses.replace(task.config, K=1)
+    # the checkpoint holds the Config in the same strict JSON, and reads its older bare Infinity too
+    with np.load(tmp_path / "checkpoint.npz") as data:
+        state = {k: data[k] for k in data.files}
+    assert json.loads(str(state["config"]), parse_constant=refuse)["perturb_cap"] == "inf"
+    state["config"] = np.array(str(state["config"]).replace('"inf"', "Infinity"))
+    np.savez(tmp_path / "old.npz", **state)
+    env = task.make_env()
+    old = load_checkpoint(tmp_path / "old.npz", env.observation_space, env.action_space)
+    assert old.config == dataclasses.replace(task.config, K=1)
+
+
+# --- checks that a mutation test of the run plumbing found untested ---------------------------------------------
+def _drop_the_task_from_the_checkpoint(run_dir: Path) -> None:
+    """As a checkpoint written before checkpoints held their task: only summary.json names it."""
+    arrays = load_npz(run_dir / "checkpoint.npz")
+    del arrays["task"]
+    save_npz(run_dir / "checkpoint.npz", arrays)
+
+
+def test_a_resume_of_an_older_checkpoint_reads_its_task_from_the_summary(tmp_path, capsys):
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    _drop_the_task_from_the_checkpoint(tmp_path)
+    other = dataclasses.replace(task, name="sparse_pendulum_renamed")
+    with pytest.raises(SystemExit) as stop:
+        main(other, [*tiny_argv(tmp_path, episodes=2), "--resume"])
+    assert stop.value.code == 2
+    assert "holds a run of sparse_pendulum, not sparse_pendulum_renamed" in capsys.readouterr().err
+
+
+def test_a_sweep_plan_reads_an_older_checkpoints_task_from_the_summary(tmp_path):
+    sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)
+    _drop_the_task_from_the_checkpoint(tmp_path / "dve-seed0")
+    saved = dataclasses.asdict(read_config(tmp_path / "dve-seed0"))
+    same = {k: v for k, v in saved.items() if k != "seed"}  # the run's Config for the car: only the task differs
+    assert plan("sparse_pendulum", ["dve"], [0], tmp_path, same)[0][3] == "skip"
+    with pytest.raises(ValueError, match=r"dve-seed0: a run of sparse_pendulum, not sparse_mountain_car\. Give"):
+        plan("sparse_mountain_car", ["dve"], [0], tmp_path, same)
+
+
+@pytest.mark.parametrize("version", [CHECKPOINT_VERSION - 1, CHECKPOINT_VERSION + 1])
+def test_a_checkpoint_of_another_version_is_refused(version):
+    env = gym.make("Pendulum-v1")
+    state = agent_state(DOVE(env.observation_space, env.action_space, Config(**TINY)))
+    state["checkpoint_version"] = np.array(version)
+    with pytest.raises(ValueError, match=f"checkpoint: expected version {CHECKPOINT_VERSION}, got {version}"):
+        restore_agent(state, env.observation_space, env.action_space)
+
+
+def test_resume_and_overwrite_together_is_a_usage_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(tiny_task(), [*tiny_argv(tmp_path), "--resume", "--overwrite"])
+    assert stop.value.code == 2
+    message = "--resume continues the run in --out and --overwrite replaces it: give one of them"
+    assert message in capsys.readouterr().err
+
+
+def test_a_metrics_line_without_an_episode_is_no_record(tmp_path):
+    (tmp_path / "metrics.jsonl").write_text('{"episode": 1}\n{"return": 3}\n')
+    with pytest.raises(ValueError, match="line 2: expected an episode's record, an object with an 'episode'"):
+        read_records(tmp_path)
