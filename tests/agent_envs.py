@@ -1,5 +1,5 @@
 """Spaces, envs and a trained agent shared by the `DOVE` test files (test_agent_*.py): the pendulum, a 2-d
-`Drift` with no time limit of its own, a reward override, and the agent's state as checkpointed."""
+`Drift` with no time limit of its own, a reward override and a trained agent."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import numpy as np
 from gymnasium import spaces
 
 from dove_ref import DOVE
-from dove_ref.checkpoint import agent_state
 from tests.builders import TINY_AGENT as TINY
 
 HOPPER_OBS = spaces.Box(-np.inf, np.inf, (11,), np.float64)  # like MuJoCo Hopper: unbounded 11-d observations
@@ -54,8 +53,3 @@ def trained(seed: int) -> tuple[DOVE, list[dict]]:
     env = pendulum()
     agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, seed=seed))
     return agent, agent.train(env)
-
-
-def state_arrays(agent: DOVE) -> dict[str, np.ndarray]:
-    """Every array of the agent's state (networks, Adam moments, memory, RNG streams), as checkpointed."""
-    return agent_state(agent)

@@ -10,7 +10,14 @@ from dove_ref.tasks import TASKS, Task
 TINY = {"B": 2, "model_steps": 3, "batch_size": 8, "model_batch_size": 32, "model_hidden": (8,),
         "policy_hidden": (8,), "value_hidden": (8,)}
 """Sizes small enough for a run of a few episodes in seconds."""
-SET = ["--set", *(f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}" for k, v in TINY.items())]
+
+
+def flag_value(value: object) -> str:
+    """A TINY value as the command line writes it: widths as "8,8"."""
+    return ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
+
+
+SET = ["--set", *(f"{k}={flag_value(v)}" for k, v in TINY.items())]
 """TINY as the sweep's --set items."""
 
 
@@ -20,6 +27,8 @@ def tiny_task(name: str = "sparse_pendulum") -> Task:
 
 
 def records(path: Path) -> list[dict]:
+    """path/metrics.jsonl, every line a whole JSON record: stricter than `run_files.read_records`, which leaves
+    out a cut-off last line, so a test reading with it would not see one."""
     return [json.loads(line) for line in (path / "metrics.jsonl").read_text().splitlines()]
 
 
@@ -29,8 +38,8 @@ def without_time(rows: list[dict]) -> list[dict]:
 
 def tiny_flags() -> list[str]:
     """TINY as the run scripts' flags."""
-    widths = [f"--{k}={','.join(map(str, v))}" for k, v in TINY.items() if isinstance(v, tuple)]
-    numbers = [f"--{k}={v}" for k, v in TINY.items() if not isinstance(v, tuple)]
+    widths = [f"--{k}={flag_value(v)}" for k, v in TINY.items() if isinstance(v, tuple)]
+    numbers = [f"--{k}={flag_value(v)}" for k, v in TINY.items() if not isinstance(v, tuple)]
     return [*widths, *numbers]
 
 

@@ -11,15 +11,9 @@ import pytest
 from gymnasium import spaces
 
 from dove_ref import DOVE
+from dove_ref.checkpoint import agent_state
 from dove_ref.checks import EnvDataError
-from tests.agent_envs import (
-    HOPPER_ACT,
-    HOPPER_OBS,
-    Drift,
-    RewardOverride,
-    pendulum,
-    state_arrays,
-)
+from tests.agent_envs import HOPPER_ACT, HOPPER_OBS, Drift, RewardOverride, pendulum
 from tests.builders import TINY_AGENT as TINY
 
 HALF_INFINITE_ACT = spaces.Box(np.array([-1.0, 0.0]), np.array([1.0, np.inf]), dtype=np.float64)
@@ -108,11 +102,11 @@ def test_an_env_without_an_episode_limit_needs_config_n():
 def test_nan_rewards_from_the_env_are_rejected_before_training():
     env = pendulum()
     agent = DOVE(env.observation_space, env.action_space, TINY)
-    before = {k: v.copy() for k, v in state_arrays(agent).items()}
+    before = {k: v.copy() for k, v in agent_state(agent).items()}
     with pytest.raises(EnvDataError, match=r"episode 1, step 1: env.step: reward: expected finite values, found 1"):
         agent.train(RewardOverride(pendulum(), np.nan), episodes=1)
     assert len(agent.memory) == 0 and agent.episode == 0
-    for key, value in state_arrays(agent).items():
+    for key, value in agent_state(agent).items():
         if not key.startswith("rng/"):  # the episode's reset seed was drawn before the bad reward came
             assert np.array_equal(value, before[key]), key
 

@@ -12,10 +12,7 @@ import pytest
 from dove_ref import DOVE, DivergenceError
 from dove_ref import agent as agent_module
 from dove_ref.iteration import policy_value_step
-from tests.agent_envs import (
-    RewardOverride,
-    pendulum,
-)
+from tests.agent_envs import RewardOverride, pendulum
 from tests.builders import TINY_AGENT as TINY
 from tests.builders import ready_agent
 

@@ -13,10 +13,7 @@ from gymnasium import spaces
 
 from dove_ref import DOVE
 from dove_ref.memory import initial_states
-from tests.agent_envs import (
-    Drift,
-    pendulum,
-)
+from tests.agent_envs import Drift, pendulum
 from tests.builders import TINY_AGENT as TINY
 
 

@@ -8,13 +8,7 @@ import pytest
 from gymnasium import spaces
 
 from dove_ref import DOVE, Config
-from tests.agent_envs import (
-    HOPPER_ACT,
-    HOPPER_OBS,
-    OFF_CENTRE_ACT,
-    pendulum,
-    trained,
-)
+from tests.agent_envs import HOPPER_ACT, HOPPER_OBS, OFF_CENTRE_ACT, pendulum, trained
 
 
 @pytest.mark.parametrize(

@@ -17,10 +17,7 @@ from dove_ref.mlp import predict, trainable_keys
 from dove_ref.networks import squash_penalty
 from dove_ref.rollout import ucb_returns, ucb_rollout, ucb_rollout_backward
 from dove_ref.value import explained_variance, value_loss
-from tests.agent_envs import (
-    OFF_CENTRE_ACT,
-    pendulum,
-)
+from tests.agent_envs import OFF_CENTRE_ACT, pendulum
 from tests.builders import TINY_AGENT as TINY
 from tests.builders import ready_agent
 

@@ -30,13 +30,7 @@ from tests.builders import (
     reference_forward,
     seeds,
 )
-from tests.gradcheck import (
-    FD,
-    assert_grad_close,
-    fd_scale_floor,
-    numerical_param_vjp,
-    numerical_vjp,
-)
+from tests.gradcheck import FD, assert_grad_close, fd_scale_floor, numerical_param_vjp, numerical_vjp
 
 
 def check_scalar_gradients(rng, net, x, act, loss_of, loss, grads, what):
