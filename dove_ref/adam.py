@@ -47,7 +47,7 @@ def adam_step(
 ) -> tuple[dict[str, np.ndarray], AdamState]:
     """One Adam step that descends `grads`. Returns new params and state; the inputs are not changed.
     ValueError for a gradient that is not float64, holds NaN or inf, or has no parameter and moments of its shape,
-    and for a state with a negative step or a negative or NaN second moment."""
+    and for a state with a negative step, a NaN or inf first moment, or a negative or NaN second moment."""
     check_number(lr, "adam lr", 0.0, np.inf, open_low=True, open_high=True)
     check_number(beta1, "adam beta1", 0.0, 1.0, open_high=True)
     check_number(beta2, "adam beta2", 0.0, 1.0, open_high=True)
@@ -67,6 +67,7 @@ def adam_step(
                 raise ValueError(f"adam_step: state.{name}[{k!r}]: expected the parameter's shape {g.shape}, got "
                                  f"{getattr(moment, 'shape', type(moment).__name__)}")
         check_finite(g, f"adam_step: gradient {k!r}")  # one NaN would turn its parameter and both moments NaN
+        check_finite(state.m[k], f"adam_step: state.m[{k!r}]")  # as would one in the first moment
         lowest = np.min(state.v[k], initial=0.0)  # one pass, as check_finite's: sqrt of a negative v_hat is NaN
         if not lowest >= 0.0:
             raise ValueError(f"adam_step: state.v[{k!r}]: expected second moments >= 0 (they average squared "

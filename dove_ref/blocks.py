@@ -58,6 +58,8 @@ def threads() -> int:
 
 def as_lrd(a: np.ndarray, L: int) -> np.ndarray:
     """A C-contiguous (..., d) array viewed as (L, R, d)."""
+    if not a.flags.c_contiguous:  # reshape would copy it, and work done in place would be lost with the copy
+        raise ValueError(f"as_lrd: expected a C-contiguous array, got strides {a.strides} for shape {a.shape}")
     return a.reshape(L, -1, a.shape[-1])
 
 

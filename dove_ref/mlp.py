@@ -194,7 +194,7 @@ def _backward(
     hidden_name, output_name = activation_names(params)
     k = n_layers(params) - 1
     grads: Params = {}
-    dh = dy * params["out_std"]
+    dh = np.multiply(dy, params["out_std"], order="C")  # the in-place vjp needs C order: a transposed dy gave a copy
     for i in range(k, -1, -1):
         act = ACTIVATIONS[output_name if i == k else hidden_name]
         y_i = cache.out if i == k else cache.inputs[i + 1]

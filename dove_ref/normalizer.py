@@ -43,8 +43,9 @@ def fit_normalizer(data: np.ndarray, floor: np.ndarray | float) -> tuple[np.ndar
 
 
 def normalize_forward(x: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """u = (x - mean) / std: x (..., d), mean and std (d,), broadcasting over leading axes."""
-    return (x - mean) / std
+    """u = (x - mean) / std: x (..., d), mean and std (d,), broadcasting over leading axes. u is C-ordered
+    whatever x's memory order, so that the matmuls after it round the same for a transposed or sliced x."""
+    return np.subtract(x, mean, order="C") / std
 
 
 def normalize_backward(du: np.ndarray, std: np.ndarray) -> np.ndarray:

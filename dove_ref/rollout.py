@@ -80,6 +80,9 @@ def ucb_backward(eta: np.ndarray, mu: np.ndarray, sigma: np.ndarray, beta: float
     if getattr(eta, "ndim", 0) != 2 or mu.shape != eta.shape[1:] or sigma.shape != eta.shape[1:]:
         raise ValueError(f"ucb_backward: expected eta (M, B) and mu, sigma (B,), got {getattr(eta, 'shape', eta)}, "
                          f"{getattr(mu, 'shape', mu)}, {getattr(sigma, 'shape', sigma)}")
+    check_number(beta, "beta (eq. 5)", 0.0, np.inf, open_high=True)
+    if not np.all(sigma > 0):  # sigma = sqrt(var + eps_sigma) > 0; a 0 or NaN would give inf or NaN gradients
+        raise ValueError(f"ucb_backward: expected sigma > 0 (eq. 5 with eps_sigma > 0), got {sigma}")
     d_ucb = as_f64(d_ucb, "ucb_backward d_ucb", eta.shape[1:])
     M = eta.shape[0]
     return d_ucb / M + (beta * d_ucb / sigma) * (eta - mu) / M
@@ -131,7 +134,7 @@ def _rollout(
     check_number(gamma, "gamma (eq. 3)", 0.0, 1.0, open_high=True)
     s0 = as_f64(s0, "initial states s0", (None, policy["W0"].shape[-2]))
     check_rows(s0, "initial states s0")
-    _check_networks(model, value)
+    _check_networks(policy, model, value)
     if state_box is not None:
         state_box = _check_box(state_box, s0.shape[1])
     M = model["W0"].shape[0]
@@ -160,12 +163,16 @@ def _rollout(
     return Rollout(eta, mu, sigma, ucb, float(ucb.mean()), v[..., 0]), cache
 
 
-def _check_networks(model: Params, value: Params) -> None:
+def _check_networks(policy: Params, model: Params, value: Params) -> None:
     # the shapes that `forward` cannot see (the model's output width is model_step's to check): a model that is
-    # not stacked would broadcast its d_in axis as M
+    # not stacked would broadcast its d_in axis as M, and a stacked policy or V would run one per particle
     if model["W0"].ndim != 3:
         raise ValueError(f"rollout model: expected M stacked particles, weights (M, d_in, d_out) (init_mlp(..., "
                          f"members=M)), got W0 of shape {model['W0'].shape}")
+    for name, net in (("policy", policy), ("value", value)):
+        if net["W0"].ndim != 2:
+            raise ValueError(f"rollout {name}: expected one network shared by the particles (eq. 3), weights "
+                             f"(d_in, d_out), got W0 of shape {net['W0'].shape}")
     check_one_output(value, "rollout value")
 
 

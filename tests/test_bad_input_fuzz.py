@@ -26,8 +26,10 @@ from tests.small_nets import S0, networks
          r"state\.v\['W0'\]: expected second moments >= 0 .*got -0\.001"),  # was a NaN parameter
         ({"W0": np.ones(3)}, {"v": {"W0": np.array([1.0, np.nan, 1.0])}}, r"state\.v\['W0'\]: .* got nan"),
         ({"W0": np.ones(3)}, {"m": {"W0": np.ones((2, 3))}}, r"state\.m\['W0'\]: expected the parameter's shape"),
+        ({"W0": np.ones(3)}, {"m": {"W0": np.array([0.0, np.nan, 0.0])}},  # was a NaN parameter
+         r"state\.m\['W0'\]: expected finite values, found 1 NaN/inf \(first at index \(1,\): nan\)"),
     ],
-    ids=["no moments", "object", "complex", "step -1", "step 1.5", "v < 0", "v nan", "m of another shape"],
+    ids=["no moments", "object", "complex", "step -1", "step 1.5", "v < 0", "v nan", "m of another shape", "m nan"],
 )
 def test_adam_step_names_a_gradient_without_moments_and_refuses_what_would_give_no_real_step(grads, state, match):
     params = {"W0": np.ones(3), "W1": np.ones(3)}

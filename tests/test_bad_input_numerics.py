@@ -170,13 +170,19 @@ def test_networks_take_a_generator_and_float64_arrays_only():
 
 
 def test_shapes_that_numpy_would_broadcast_are_refused_where_they_would_give_wrong_numbers():
-    """A review found each of these silent: an unstacked model read as M = d_in particles, a dy of (B, 1) for an
-    output of (B, 2) broadcast into the gradients, a (M, B) cotangent of the UCB returned as (M, B)."""
+    """A review found each of these silent: an unstacked model read as M = d_in particles, a stacked policy or V
+    run one per particle, a dy of (B, 1) for an output of (B, 2) broadcast into the gradients, a (M, B)
+    cotangent of the UCB returned as (M, B), and ucb_backward's beta < 0 or sigma = 0."""
     rng = np.random.default_rng(0)
     policy, model, val = networks()
     single = mlp.init_mlp(rng, (4, 8, 4), hidden_activation="swish")  # n + m = 4 inputs, n + 1 outputs, no M axis
     with pytest.raises(ValueError, match=r"rollout model: expected M stacked particles, weights \(M, d_in, d_out\)"):
         rollout.ucb_returns(policy, single, val, S0, **RULES)
+    for name, stacked in [("policy", mlp.init_mlp(rng, (3, 8, 1), hidden_activation="tanh", members=2)),
+                          ("value", mlp.init_mlp(rng, (3, 8, 1), hidden_activation="tanh", members=2))]:
+        nets = {"policy": policy, "model": model, "value": val, name: stacked}  # was one policy or V per particle
+        with pytest.raises(ValueError, match=rf"rollout {name}: expected one network shared by the particles"):
+            rollout.ucb_returns(nets["policy"], nets["model"], nets["value"], S0, **RULES)
     two_outputs = mlp.init_mlp(rng, (3, 8, 2), hidden_activation="tanh")
     with pytest.raises(ValueError, match="rollout value: expected V with one output, got 2"):
         rollout.ucb_returns(policy, model, two_outputs, S0, **RULES)
@@ -190,6 +196,10 @@ def test_shapes_that_numpy_would_broadcast_are_refused_where_they_would_give_wro
     mu, sigma, _ = rollout.ucb_forward(eta, 1.0, 1e-8)
     with pytest.raises(ValueError, match=r"ucb_backward d_ucb: expected shape \(4,\), got \(2, 4\)"):
         rollout.ucb_backward(eta, mu, sigma, 1.0, np.ones((2, 4)))
+    with pytest.raises(ValueError, match=r"beta \(eq\. 5\)"):  # was a gradient of the pessimistic bound
+        rollout.ucb_backward(eta, mu, sigma, -1.0, np.ones(4))
+    with pytest.raises(ValueError, match="ucb_backward: expected sigma > 0"):  # was inf with a RuntimeWarning
+        rollout.ucb_backward(eta, mu, np.zeros(4), 1.0, np.ones(4))
     for box, match in [((np.ones(3), np.zeros(3)), "expected low <= high"),
                        ((np.zeros(4), np.ones(4)), r"each of shape \(3,\)"),
                        ((np.array([0.0, np.nan, 0.0]), np.ones(3)), "expected low <= high")]:

@@ -75,3 +75,11 @@ def test_set_threads_rejects_what_is_not_a_count(bad):
     with pytest.raises(ValueError, match="set_threads n: expected an integer >= 1"):
         blocks.set_threads(bad)
     assert blocks.threads() == 1
+
+
+def test_as_lrd_refuses_an_array_that_reshape_would_copy():
+    """In-place block work on a copy would be lost: as_lrd views a C-contiguous array or raises."""
+    a = np.zeros((2, 3, 4))
+    assert np.shares_memory(blocks.as_lrd(a, 2), a)
+    with pytest.raises(ValueError, match="as_lrd: expected a C-contiguous array"):
+        blocks.as_lrd(np.asfortranarray(a), 1)

@@ -162,6 +162,38 @@ def test_predict_equals_forward_and_leaves_its_input_alone(
         mlp.predict(params, np.zeros((M, B, d_in + 1)))
 
 
+LAYOUTS = {  # the same values in other memory orders: what a caller's transpose or slice hands over
+    "fortran": np.asfortranarray,
+    "transposed view": lambda a: np.ascontiguousarray(np.swapaxes(a, 0, -1)).swapaxes(0, -1),
+    "strided slice": lambda a: np.repeat(a, 2, axis=-2)[..., ::2, :],
+}
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+@given(seed=seeds, d_in=dims, d_out=dims, hidden=hidden_sizes, M=st.integers(1, 4), B=st.integers(1, 5),
+       ensemble=st.booleans(), hidden_activation=st.sampled_from(HIDDEN_ACTIVATIONS),
+       output_activation=st.sampled_from(OUTPUT_ACTIVATIONS))
+def test_memory_order_of_x_and_dy_does_not_change_a_bit(
+    layout, seed, d_in, d_out, hidden, M, B, ensemble, hidden_activation, output_activation
+):
+    """forward and backward give the same bits whatever the memory order of x and dy (backward's
+    activation VJP works in place: a non-C-ordered dy once left the output activation's g' out)."""
+    rng = np.random.default_rng(seed)
+    params = random_mlp(rng, (d_in, *hidden, d_out), hidden_activation, output_activation,
+                        members=M if ensemble else None)
+    x = rng.standard_normal((M, B, d_in))
+    y, cache = mlp.forward(params, x)
+    dy = rng.standard_normal(y.shape)
+    grads, dx = mlp.backward(params, cache, dy)
+    y_other, cache_other = mlp.forward(params, LAYOUTS[layout](x))
+    np.testing.assert_array_equal(y_other, y)
+    for grads_other, dx_other in [mlp.backward(params, cache_other, LAYOUTS[layout](dy)),
+                                  mlp.backward(params, cache, LAYOUTS[layout](dy))]:
+        np.testing.assert_array_equal(dx_other, dx)
+        for key in grads:
+            np.testing.assert_array_equal(grads_other[key], grads[key], err_msg=key)
+
+
 def test_activation_derivatives_at_extreme_inputs_are_finite():
     """Both paths: f and df, and the in-place f_into and vjp_into that mlp.forward and backward use where
     an activation has them, which must give the same numbers."""
