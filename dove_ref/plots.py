@@ -128,6 +128,8 @@ def plot_run(run_dir: Path) -> list[Path]:
         hint = "; it is a sweep's: add --sweep" if is_sweep_dir(run_dir) else ""
         raise ValueError(f"{run_dir}: no metrics.jsonl; expected a run directory{hint}")
     records = read_records(run_dir)
+    if not records:  # empty axes would pass for a figure of the run
+        raise ValueError(f"{run_dir}: no finished episode yet, nothing to draw")
     summary = read_summary(run_dir) or {}
     goal = summary.get("goal", True)  # summaries written before the key: as then, with goal steps
     run = f"{summary['task']} {summary['variant']} seed {summary['seed']}" if summary else run_dir.name

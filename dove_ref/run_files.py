@@ -23,6 +23,16 @@ from dove_ref.config import Config
 RUN_FILES = ("config.json", "metrics.jsonl", "summary.json", "checkpoint.npz", "checkpoint.npz.tmp")
 FIGURES = ("learning_curve.png", "fig1_*.png")
 """The figures plots.plot_run writes into a run directory (glob patterns)."""
+SWEEP_FIGURES = ("learning_curves_*.png",)
+"""The figures plots.plot_sweep writes into a sweep's directory (glob patterns)."""
+
+
+def remove_figures(directory: Path, patterns: tuple[str, ...] = FIGURES) -> None:
+    """Remove the figures of `patterns` from directory, for a command that changes what they show: without
+    --plot to redraw them, they would describe an earlier state beside the new records."""
+    for pattern in patterns:
+        for path in Path(directory).glob(pattern):
+            path.unlink()
 
 
 def write_records(path: Path, records: list[dict]) -> None:

@@ -7,7 +7,7 @@ An example is a `Task` (an env id and the Config defaults we chose for it) hande
     DIR/summary.json     first_reward_episode, returns, goal_steps, ...; after every episode and at the end
     DIR/checkpoint.npz   the agent after the last finished episode (atomic; `--resume` continues it)
     DIR/maps/epNNN.npz   for tasks with a 2-d state plane: the Figure 1 maps after each episode
-    DIR/*.png            with --plot
+    DIR/*.png            with --plot (a later episode removes them: --plot draws them again)
 
 and prints one `key=value` line per episode. A fresh run refuses a directory that holds a run unless
 told to overwrite it (run_files.check_run_dir).
@@ -41,6 +41,7 @@ from dove_ref.run_files import (
     make_dir,
     read_records,
     read_summary,
+    remove_figures,
     run_metric,
     write_json,
     write_records,
@@ -172,8 +173,8 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
         agent.config = cfg
         records = read_records(out)[: agent.episode]  # a line past the checkpoint is an unfinished episode's
         saved = read_summary(out)
-        # the summary's seconds include the maps and checkpoints; without one in step with the checkpoint (stopped
-        # between the two writes, or an older run, whose summary was written at the end only), the episodes' own
+        # the summary's seconds (maps and checkpoints too), unless out of step with the checkpoint (stopped between
+        # the two writes, or an old run's summary, written at the end only): then the episodes' own
         earlier = saved["seconds"] if saved and saved["episodes"] == len(records) else sum(
             r["seconds"] for r in records)
     else:
@@ -191,6 +192,7 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
     def on_episode(record: dict) -> None:
         records.append(record)
         append_record(metrics_path, record)
+        remove_figures(out)  # they drew fewer episodes; --plot draws them again at the end
         if task.plane is not None:
             np.savez(out / "maps" / f"ep{record['episode']:03d}.npz", **plane_maps(agent, task.plane))
         save_checkpoint(agent, checkpoint_path, task=task.name)
@@ -214,7 +216,7 @@ def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool
     if plot:
         from dove_ref.plots import plot_run
 
-        for path in plot_run(out):
+        for path in plot_run(out) if records else []:  # stopped in its first episode: nothing to draw
             if not quiet:
                 print(f"# wrote {path}")
     env.close()
@@ -227,8 +229,7 @@ def keep_freed_memory() -> bool:
     afresh (README, Benchmark). False where not glibc. Process-wide, so only a process's owner calls it: `main`
     and a local sweep's workers do, the library on import does not. The same as MALLOC_MMAP_THRESHOLD_=33554432
     MALLOC_TRIM_THRESHOLD_=2147483647 MALLOC_TOP_PAD_=1073741824 in the environment."""
-    import ctypes
-    import ctypes.util
+    import ctypes.util  # binds ctypes too
 
     try:
         mallopt = ctypes.CDLL(ctypes.util.find_library("c")).mallopt

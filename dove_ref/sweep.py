@@ -12,7 +12,7 @@ resumed; one of another Config (any field but K) is refused, naming the fields, 
 fewer episodes than a run has. So a stopped sweep started again continues where it was. At the end,
 OUT/summary.json gathers the runs of this command, a table per --metric gives each run and each
 variant's mean over its seeds (`plots.table`, `plots.variant_table`), and, with --plot,
-learning_curves_*.png shows the same runs.
+learning_curves_*.png shows the same runs (without it, an earlier command's are removed).
 """
 
 from __future__ import annotations
@@ -30,10 +30,12 @@ from dove_ref.config import Config
 from dove_ref.flags import Once, directory, parse_field, positive_int, seed_int
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import (
+    SWEEP_FIGURES,
     config_differences,
     make_dir,
     read_config,
     read_summary,
+    remove_figures,
     run_files,
     summary_kind,
     sweep_run_dir,
@@ -140,6 +142,7 @@ def run_jobs(task_name: str, jobs: list[tuple[str, int, Path, str]], out: Path, 
             print(f"# done {v} seed {s}: {outcome(task, summary)}{stopped}", flush=True)
     summaries = [read_summary(d) for _, _, d, _ in jobs]
     write_json(out / "summary.json", summaries)
+    remove_figures(out, SWEEP_FIGURES)  # an earlier command's runs; --plot draws this one's
     return summaries
 
 

@@ -8,8 +8,9 @@
 The first argument is a gymnasium env id, or a task of dove_ref.tasks by name (sparse_pendulum, hopper, ...).
 An env id runs with the Config defaults, which are ours and were chosen on the sparse pendulum, not on that
 env. An env without a time limit needs --N. Before anything runs, an env that DOVE cannot drive is a usage
-error: Discrete spaces, an action Box with an infinite bound, or an env id that gymnasium does not know. A
-run with no goal region gets no goal steps or maps; its last line gives the last return.
+error: Discrete spaces, an action Box with an infinite bound, or an env id that gymnasium does not know. Such a
+run draws no maps and its last line gives the last return; its goal steps count the steps whose info has a
+true "in_goal", if the env gives one (else 0).
 """
 
 import sys

@@ -165,3 +165,25 @@ def test_the_learning_curve_sets_the_return_beside_goal_steps_or_else_an_info_me
     learning = [labels for labels in drawn if labels[0] == "episodic return"]  # plots.METRIC_LABELS's
     assert learning == [["episodic return", "steps in goal region"],
                         ["episodic return", "forward velocity (m/s), episode mean"], ["episodic return"]]
+
+
+def test_a_resumed_run_removes_the_figures_of_its_earlier_episodes(tmp_path):
+    """Figures drawn after episode 1 would pass for the run's after episode 2; --plot draws them again."""
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    for figure in ("learning_curve.png", "fig1_value.png", "mine.png"):  # the first two as plots.plot_run names them
+        (tmp_path / figure).write_bytes(b"drawn after episode 1")
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, resume=True, quiet=True)  # no episode to add
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["fig1_value.png", "learning_curve.png", "mine.png"]
+    run(task, dataclasses.replace(task.config, K=2), tmp_path, resume=True, quiet=True)
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["mine.png"]
+
+
+def test_plotting_a_run_without_a_finished_episode_is_an_error_not_empty_axes(tmp_path, capsys):
+    from dove_ref import plots
+
+    (tmp_path / "metrics.jsonl").write_text("")  # a run interrupted in its first episode
+    with pytest.raises(SystemExit):
+        plots.main([str(tmp_path)])
+    assert f"{tmp_path}: no finished episode yet, nothing to draw" in capsys.readouterr().err
+    assert list(tmp_path.glob("*.png")) == []

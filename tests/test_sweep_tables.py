@@ -53,6 +53,15 @@ def test_the_sweep_plot_draws_the_runs_of_its_summary_and_names_a_directory_with
                                                                                                      "goal_steps")]
 
 
+def test_a_later_sweep_command_removes_the_curves_of_an_earlier_one(tmp_path):
+    """The curves cover the latest command's runs: without --plot to draw them again, an earlier command's go."""
+    sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)
+    for name in ("learning_curves_return.png", "learning_curves_goal_steps.png", "mine.png"):  # as plot_sweep's
+        (tmp_path / name).write_bytes(b"an earlier command's curves")
+    sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)  # skips the finished run
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["mine.png"]
+
+
 def test_a_table_of_a_task_without_a_goal_has_no_reward_column(tmp_path):
     summaries = sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)
     header, rule, row = table(tmp_path, summaries, "return", goal=False).splitlines()
