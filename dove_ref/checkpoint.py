@@ -55,16 +55,31 @@ def _sub(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
     return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
 
 
+def _with_slow_copy(state: dict[str, np.ndarray], fresh: dict[str, np.ndarray], config: Config) -> dict:
+    """`fresh` and, where the saved agent has V's slow copy, its arrays as V's (value_target/W0, ...): `improve`
+    makes it for value_target_tau < 1, so every such checkpoint past episode 0 holds it, and none with tau = 1."""
+    episode = int(state["episode"]) if "episode" in state else 0
+    if config.value_target_tau == 1.0 or not (episode > 0 or any(k.startswith("value_target/") for k in state)):
+        return fresh
+    return {**fresh, **{f"value_target/{k[len('value/'):]}": v for k, v in fresh.items() if k.startswith("value/")}}
+
+
 def _check_state(state: dict[str, np.ndarray], fresh: dict[str, np.ndarray]) -> None:
-    """ValueError naming the first array that `state` lacks, or holds with another kind, shape or NaN/inf,
-    than `fresh`, the state of a new agent of the same Config and spaces (memory: any number of rows)."""
+    """ValueError naming the first array that `state` lacks, or holds with another dtype (strings: kind), shape
+    or NaN/inf, than `fresh`, the state of a new agent of the same Config and spaces (memory: any number of
+    rows), and the arrays it holds that `fresh` has not (but `task`): restored, they would be loaded as parameters."""
+    extra = sorted(set(state) - set(fresh) - {"task"})
+    if extra:
+        raise ValueError(f"checkpoint: unexpected arrays {extra}; expected only those that agent_state writes for "
+                         "this Config")
     for key, want in fresh.items():
         if key not in state:
             raise ValueError(f"checkpoint: no array {key!r}; expected every array that agent_state writes")
         got = state[key]
         any_rows = key.startswith("memory/")
         shape_ok = got.shape[1:] == want.shape[1:] if any_rows else got.shape == want.shape
-        if got.dtype.kind != want.dtype.kind or got.ndim != want.ndim or not shape_ok:
+        dtype_ok = got.dtype.kind == want.dtype.kind and (want.dtype.kind == "U" or got.dtype == want.dtype)
+        if not dtype_ok or got.ndim != want.ndim or not shape_ok:
             expected = f"(rows, {', '.join(map(str, want.shape[1:]))})" if any_rows else str(want.shape)
             raise ValueError(f"checkpoint: {key!r} is {got.dtype} {got.shape}; expected {want.dtype} {expected}")
         if got.dtype.kind == "f" and not np.isfinite(got).all():
@@ -80,15 +95,15 @@ def restore_agent(
 ) -> DOVE:
     """A DOVE agent whose every array and RNG stream equals the one `agent_state` saved.
 
-    ValueError if `state` is not such a state for these spaces: another version, a missing array, or one
-    of another shape or kind or with NaN/inf. `project_states` is not saved (a function): pass the one the agent was
-    built with."""
+    ValueError if `state` is not such a state for these spaces: another version, a missing or extra array, or
+    one of another shape or dtype or with NaN/inf. `project_states` is not saved (a function): pass the one the
+    agent was built with."""
     version = int(state["checkpoint_version"]) if "checkpoint_version" in state else None
     if version != CHECKPOINT_VERSION:
         raise ValueError(f"checkpoint: expected version {CHECKPOINT_VERSION}, got {version}")
     config = Config.from_dict(json.loads(str(state["config"])))
     agent = DOVE(observation_space, action_space, config, project_states=project_states)
-    _check_state(state, agent_state(agent))
+    _check_state(state, _with_slow_copy(state, agent_state(agent), config))
     agent.policy, agent.value, agent.model = (_sub(state, f"{net}/") for net in ("policy", "value", "model"))
     agent.value_target = _sub(state, "value_target/") or None
     for net in ("policy", "value", "model"):

@@ -145,6 +145,10 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
         raise ValueError(f"case: expected a mapping of key -> array (a dict, or an np.load of an .npz), got "
                          f"{type(case).__name__}")
     problems = _missing(case)
+    for key in case:  # W01 would read as layer 1 here and as one more layer in mlp.n_layers
+        head, _, name = key.partition("/")
+        if head in NETS and name[:1] in ("W", "b") and name[1:].isdigit() and name[1:] != str(int(name[1:])):
+            problems.append(f"{key}: a layer number with a leading zero; expected {name[0]}0, {name[0]}1, ...")
     for key, value in case.items():
         problem = _value_problem(key, _kind(key), np.asarray(value))
         if problem is not None:

@@ -86,7 +86,10 @@ def test_load_checkpoint_names_an_array_it_cannot_restore(tmp_path):
             ({"policy/W0": np.full_like(w0, np.nan)}, "'policy/W0' holds NaN or inf; expected finite numbers"),
             ({"memory/r": state["memory/r"][:-1]}, "memory's arrays differ in rows"),
             ({"memory/s": state["memory/s"][:, :1]}, "'memory/s' is float64 (200, 1); expected float64 (rows, 3)"),
-            ({"opt/value/step": np.array(1.5)}, "'opt/value/step' is float64 (); expected int64 ()")):
+            ({"opt/value/step": np.array(1.5)}, "'opt/value/step' is float64 (); expected int64 ()"),
+            ({"opt/value/step": np.array(1, np.int32)}, "'opt/value/step' is int32 (); expected int64 ()"),
+            ({"policy/W0": w0.astype(np.float32)}, f"'policy/W0' is float32 {w0.shape}; expected float64 {w0.shape}"),
+            ({"policy/W9": w0}, r"unexpected arrays ['policy/W9']; expected only those that agent_state writes")):
         bad = tmp_path / "bad.npz"
         np.savez(bad, **{**state, **change})
         with pytest.raises(ValueError, match="checkpoint: ") as err:
@@ -95,6 +98,32 @@ def test_load_checkpoint_names_an_array_it_cannot_restore(tmp_path):
     np.savez(bad, **{k: v for k, v in state.items() if k != "opt/model/v/W1"})
     with pytest.raises(ValueError, match=r"no array 'opt/model/v/W1'; expected every array that agent_state writes"):
         load_checkpoint(bad, env.observation_space, env.action_space)
+
+
+def test_v_slow_copy_is_checked_as_v_and_refused_where_the_config_has_none(tmp_path):
+    """value_target_tau < 1: a checkpoint past episode 0 holds V' (value_target/...), whole and finite; a
+    checkpoint without it once loaded as V' = None, and the resumed run's targets used V."""
+    task = tiny_task()
+    slow = tmp_path / "slow"
+    run(task, dataclasses.replace(task.config, K=1, value_target_tau=0.5), slow, quiet=True)
+    state = load_npz(slow / "checkpoint.npz")
+    env = task.make_env()
+    restored = load_checkpoint(slow / "checkpoint.npz", env.observation_space, env.action_space)
+    for k, v in restored.value_target.items():
+        np.testing.assert_array_equal(v, state[f"value_target/{k}"])
+    w0 = state["value_target/W0"]
+    for change, message in (
+            ({k: v for k, v in state.items() if not k.startswith("value_target/")}, "no array 'value_target/W0'"),
+            ({k: v for k, v in state.items() if k != "value_target/b1"}, "no array 'value_target/b1'"),
+            ({**state, "value_target/W0": np.full_like(w0, np.nan)}, "'value_target/W0' holds NaN or inf")):
+        save_npz(tmp_path / "bad.npz", change)
+        with pytest.raises(ValueError, match=rf"checkpoint: {message}"):
+            load_checkpoint(tmp_path / "bad.npz", env.observation_space, env.action_space)
+    run(task, dataclasses.replace(task.config, K=1), tmp_path / "plain", quiet=True)  # value_target_tau = 1
+    plain = load_npz(tmp_path / "plain" / "checkpoint.npz")
+    save_npz(tmp_path / "bad.npz", {**plain, "value_target/W0": plain["value/W0"]})
+    with pytest.raises(ValueError, match=r"unexpected arrays \['value_target/W0'\]"):
+        load_checkpoint(tmp_path / "bad.npz", env.observation_space, env.action_space)
 
 
 def test_config_json_is_strict_json_and_older_files_with_infinity_still_read(tmp_path):
