@@ -25,13 +25,14 @@ _DEFAULTS = Config()  # the type of a field's value, whatever a task's default i
 
 
 class Once(argparse.Action):
-    """Store a list flag's values (nargs), refusing the flag a second time: argparse would keep only the
-    last use's values, so `--set B=2 --set T=3` would silently drop B=2."""
+    """Store a flag's value (or a list flag's values), refusing the flag a second time: argparse would keep
+    only the last use's, so `--set B=2 --set T=3` would silently drop B=2, and `--T 3 --T 4` T=3."""
 
     def __call__(self, parser, namespace, values, option_string=None):
         given = namespace.__dict__.setdefault("_flags_given", set())
         if self.dest in given:
-            parser.error(f"{option_string} given twice; give all its values after one {option_string}")
+            hint = f"; give all its values after one {option_string}" if self.nargs is not None else ""
+            parser.error(f"{option_string} given twice{hint}")
         given.add(self.dest)
         setattr(namespace, self.dest, values)
 
@@ -62,21 +63,28 @@ def parse_bool(text: str) -> bool:
     return text.lower() == "true"
 
 
+def _integer(text: str) -> int | None:
+    # `_digits` with a sign, so that a negative value reaches the field's range check, which names the field
+    text = text.strip()
+    magnitude = _digits(text[1:] if text.startswith("-") else text)  # int() would take '1_0' and '٣' too
+    return None if magnitude is None else -magnitude if text.startswith("-") else magnitude
+
+
 def parse_int(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    value = _integer(text)
+    if value is None:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}")
+    return value
 
 
 def parse_optional_int(text: str) -> int | None:
     """An integer, or none (Config.N: the env's time limit)."""
     if text.lower() == "none":
         return None
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer or none, got {text!r}") from None
+    value = _integer(text)
+    if value is None:
+        raise argparse.ArgumentTypeError(f"expected an integer or none, got {text!r}")
+    return value
 
 
 def parse_float(text: str) -> float:
@@ -153,7 +161,8 @@ def add_config_flags(parser: argparse.ArgumentParser, defaults: Config, skip: tu
             continue
         default, reader = getattr(defaults, field.name), flag_type(field.name)
         doc = docs[field.name].replace("%", "%%")  # argparse formats help strings with %
-        extra: dict = {"type": reader, "default": argparse.SUPPRESS}  # absent: not in the Namespace (`--N none` is)
+        extra: dict = {"type": reader, "default": argparse.SUPPRESS,  # absent: not in the Namespace (`--N none` is)
+                       "action": Once}
         if reader is parse_widths:
             extra["metavar"], doc = "W,W", f"{doc} Comma-separated widths such as 128,128; '' for none."
         elif reader is parse_bool:

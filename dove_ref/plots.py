@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dove_ref.flags import Once
 from dove_ref.oracle_files import load_npz
 from dove_ref.run_files import (
     first_reward_episode,
@@ -134,13 +135,14 @@ def plot_run(run_dir: Path) -> list[Path]:
     goal = summary.get("goal", True)  # summaries written before the key: as then, with goal steps
     run = f"{summary['task']} {summary['variant']} seed {summary['seed']}" if summary else run_dir.name
     written = [plot_learning(records, run_dir / "learning_curve.png", run, goal)]
-    map_files = sorted((run_dir / "maps").glob("ep*.npz"))
+    # by episode number: by name, ep1000.npz would come before ep101.npz
+    map_files = {int(p.stem[2:]): p for p in (run_dir / "maps").glob("ep*.npz") if p.stem[2:].isdigit()}
     if not map_files:
         return written
     config = read_config(run_dir)
     titles = {} if config is None or config.beta > 0 else {"value": "value V(s), beta = 0 (not optimistic)"}
-    final = load_npz(map_files[-1])
-    last = len(map_files) - 1
+    last = max(map_files)
+    final = load_npz(map_files[last])
     for keys, name, panel in ((["reward_mean", "reward_std"], "reward", "A"), (["value", "return_std"], "value", "B"),
                               (["action"], "policy", "C")):
         written.append(_map_panels(final, keys, f"({panel}) {name} after episode {last}\n{run}",
@@ -277,7 +279,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m dove_ref.plots", description="Figures of a DOVE run or sweep.")
     parser.add_argument("directory", type=Path)
     parser.add_argument("--sweep", action="store_true", help="the directory is a sweep: draw learning curves")
-    parser.add_argument("--metric", nargs="+", default=["return"],
+    parser.add_argument("--metric", nargs="+", action=Once, default=["return"],
                         help="sweep metrics, one figure each: keys of the runs' records (return, goal_steps, "
                              "mean_x_velocity, ...; default return)")
     args = parser.parse_args(argv)

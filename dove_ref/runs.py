@@ -63,7 +63,7 @@ def build_parser(task: Task, parents: Sequence[argparse.ArgumentParser] = ()) ->
     # a short usage line: argparse's own lists every Config field (about 40 lines) above each usage error
     usage = "%(prog)s [--variant V] [--seed S] [--episodes K] [--out DIR] [--resume] [--plot] [--FIELD VALUE ...] "
     parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.", parents=list(parents),
-                                     usage=usage + "(--help lists every flag)")
+                                     usage=usage + "(--help lists every flag)", allow_abbrev=False)
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove",
                         help="dove (M particles, beta > 0), dve (beta = 0) or single (M = 1, beta = 0)")
     parser.add_argument("--episodes", type=positive_int, dest="K", metavar="K", default=argparse.SUPPRESS,

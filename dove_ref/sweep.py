@@ -184,7 +184,7 @@ def parse_overrides(task: Task, items: list[str], not_set: Mapping[str, str] = N
 
 def build_parser() -> argparse.ArgumentParser:
     """The sweep's command line; every number is checked here, before any run starts."""
-    parser = argparse.ArgumentParser(description="Run several seeds and variants of one DOVE task.")
+    parser = argparse.ArgumentParser(description="Run several seeds and variants of one DOVE task.", allow_abbrev=False)
     parser.add_argument("task", help=f"a task ({', '.join(TASKS)}) or a gymnasium env id with Box spaces, "
                                      "run with the Config defaults (dove_ref.tasks.get_task)")
     parser.add_argument("--variants", nargs="+", action=Once, choices=sorted(VARIANTS),

@@ -18,7 +18,7 @@ from dove_ref.tasks import TASKS
 REWARDS = {"v5": "hopper", "mbbl": "hopper_mbbl"}
 
 if __name__ == "__main__":
-    choice = argparse.ArgumentParser(add_help=False)
+    choice = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
     choice.add_argument("--reward", choices=sorted(REWARDS), default="v5",
                         help="Hopper-v5's reward (v5, the default; task hopper) or MBBL's (task hopper_mbbl)")
     known, _ = choice.parse_known_args()

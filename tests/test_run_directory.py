@@ -187,3 +187,20 @@ def test_plotting_a_run_without_a_finished_episode_is_an_error_not_empty_axes(tm
         plots.main([str(tmp_path)])
     assert f"{tmp_path}: no finished episode yet, nothing to draw" in capsys.readouterr().err
     assert list(tmp_path.glob("*.png")) == []
+
+
+def test_figure_1_draws_the_last_episodes_maps_by_number_not_by_name(tmp_path, monkeypatch):
+    """By name, ep1000.npz comes before ep101.npz: a run of 1,000 episodes drew episode 999's maps as its last."""
+    from dove_ref import plots
+    from dove_ref.oracle_files import save_npz
+
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "metrics.jsonl").write_text('{"episode": 1, "return": 0.0, "goal_steps": 0}\n')
+    for episode in (101, 999, 1000):
+        save_npz(tmp_path / "maps" / f"ep{episode:03d}.npz", {"episode": np.array(episode)})
+    drawn = []
+    monkeypatch.setattr(plots, "plot_learning", lambda *_, **__: tmp_path / "learning_curve.png")
+    monkeypatch.setattr(plots, "_map_panels", lambda maps, keys, title, path, *_: drawn.append(
+        (int(maps["episode"]), title)) or path)
+    plots.plot_run(tmp_path)
+    assert len(drawn) == 3 and all(ep == 1000 and "after episode 1000\n" in title for ep, title in drawn)

@@ -93,7 +93,15 @@ def test_bad_flags_are_argparse_errors_that_name_the_flag(tmp_path, capsys):
                            (["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0'"),
                            (["--model_activation", "sin"], "argument --model_activation: invalid choice"),
                            (["--variant", "dve", "--beta", "1"], "beta=1.0: the variant dve has beta = 0.0"),
-                           (["--variant", "single", "--M", "3"], "M=3: the variant single has M = 1")):
+                           (["--variant", "single", "--M", "3"], "M=3: the variant single has M = 1"),
+                           # argparse kept the last of these, and read an abbreviation and int()'s spellings
+                           (["--B", "3"], "--B given twice"),
+                           (["--gamma", "0.9", "--gamma", "0.95"], "--gamma given twice"),
+                           (["--gam", "0.9"], "unrecognized arguments: --gam 0.9"),
+                           (["--seed", "\u0663"], "argument --seed: expected an integer, got '\u0663'"),
+                           (["--T", "1_0"], "argument --T: expected an integer, got '1_0'"),
+                           (["--N", "1_000"], "argument --N: expected an integer or none, got '1_000'"),
+                           (["--T", "-1"], "Config.T: expected an integer >= 1, got -1")):
         with pytest.raises(SystemExit):
             main(task, [*tiny_argv(tmp_path / "run"), *flags])
         assert message in capsys.readouterr().err, flags

@@ -62,6 +62,14 @@ def test_a_later_sweep_command_removes_the_curves_of_an_earlier_one(tmp_path):
     assert sorted(p.name for p in tmp_path.glob("*.png")) == ["mine.png"]
 
 
+def test_the_plot_command_refuses_a_metric_flag_given_twice(tmp_path, capsys):
+    from dove_ref import plots
+
+    with pytest.raises(SystemExit):  # argparse kept the last: goal_steps alone
+        plots.main(["--sweep", str(tmp_path), "--metric", "return", "--metric", "goal_steps"])
+    assert "--metric given twice; give all its values after one --metric" in capsys.readouterr().err
+
+
 def test_a_table_of_a_task_without_a_goal_has_no_reward_column(tmp_path):
     summaries = sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)
     header, rule, row = table(tmp_path, summaries, "return", goal=False).splitlines()
