@@ -100,3 +100,24 @@ def test_a_finite_loss_with_a_non_finite_gradient_stops_the_run_naming_the_param
     with pytest.raises(DivergenceError, match=message):
         agent.train(env, episodes=1)
     assert agent.episode == 0
+
+
+def test_a_non_finite_value_target_stops_the_run_naming_the_target(monkeypatch):
+    """A NaN UCB target is a divergence (DivergenceError), where value_loss's input check would call it bad input
+    (ValueError)."""
+    from dove_ref import iteration
+
+    real = iteration.ucb_returns
+    monkeypatch.setattr(iteration, "ucb_returns", lambda *args, **kwargs: real(*args, **kwargs)._replace(
+        ucb=np.full(len(args[3]), np.nan)))  # args: policy, model, value, s0
+    agent, s0 = ready_agent()
+    with pytest.raises(DivergenceError, match=r"^UCB value target \(eq. 5\) became non-finite \(nan\) in a value step"):
+        policy_value_step(agent.policy, agent.value, agent.model, agent.policy_opt, agent.value_opt, s0, agent.config)
+
+
+def test_the_bound_itself_passes_and_the_next_float_above_it_stops_the_run():
+    from dove_ref.checks import check_bounded
+
+    assert check_bounded(-1e5, 1e5, "J", "here", "the bound") == -1e5
+    with pytest.raises(DivergenceError, match=r"^J = 1e\+05 here exceeds 1e\+05 = the bound; stopping the run$"):
+        check_bounded(np.nextafter(1e5, np.inf), 1e5, "J", "here", "the bound")

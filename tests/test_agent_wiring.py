@@ -224,3 +224,11 @@ def test_fixed_at_init_holds_exactly_the_fields_the_new_agent_is_built_from():
     for name in FIXED_AT_INIT:
         with pytest.raises(ValueError, match=f"DOVE.config: {name} built the agent's networks"):
             agent.config = dataclasses.replace(base, **{name: _changed(getattr(base, name))[0]})
+
+
+def test_collect_reports_its_progress_every_50_steps():
+    env = pendulum()
+    agent = DOVE(env.observation_space, env.action_space, dataclasses.replace(TINY, N=100))
+    calls = []
+    agent.collect(env, on_progress=lambda *call: calls.append(call))
+    assert calls == [("collect", 50, 100), ("collect", 100, 100)]

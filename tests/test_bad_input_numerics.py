@@ -172,7 +172,8 @@ def test_networks_take_a_generator_and_float64_arrays_only():
 def test_shapes_that_numpy_would_broadcast_are_refused_where_they_would_give_wrong_numbers():
     """A review found each of these silent: an unstacked model read as M = d_in particles, a stacked policy or V
     run one per particle, a dy of (B, 1) for an output of (B, 2) broadcast into the gradients, a (M, B)
-    cotangent of the UCB returned as (M, B), and ucb_backward's beta < 0 or sigma = 0."""
+    cotangent of the UCB returned as (M, B), and ucb_backward's beta < 0 or sigma = 0. (A state box that pins a
+    dimension, low = high, is accepted.)"""
     rng = np.random.default_rng(0)
     policy, model, val = networks()
     single = mlp.init_mlp(rng, (4, 8, 4), hidden_activation="swish")  # n + m = 4 inputs, n + 1 outputs, no M axis
@@ -205,6 +206,11 @@ def test_shapes_that_numpy_would_broadcast_are_refused_where_they_would_give_wro
                        ((np.array([0.0, np.nan, 0.0]), np.ones(3)), "expected low <= high")]:
         with pytest.raises(ValueError, match=rf"state_box: .*{match}"):
             rollout.ucb_returns(policy, model, val, S0, **RULES, state_box=box)
+    low, high = np.full(3, -np.inf), np.full(3, np.inf)
+    low[1] = high[1] = 0.25  # low == high pins a dimension: a box, not an error
+    pinned = rollout.ucb_returns(policy, model, val, S0, **RULES, state_box=(low, high)).ucb
+    assert np.isfinite(pinned).all() and not np.array_equal(pinned, rollout.ucb_returns(policy, model, val, S0,
+                                                                                        **RULES).ucb)
     s, a = np.zeros((2, 4, 3)), np.zeros((2, 5, 1))
     with pytest.raises(ValueError, match=r"model step: expected s .* of one batch"):
         ensemble.model_step(model, s, a)

@@ -107,3 +107,19 @@ def test_task_planes_span_the_envs_state_ranges():
     pend, pend_box = TASKS["sparse_pendulum"].plane, sparse_pendulum.SparsePendulumEnv().observation_space
     assert pend.x_range == (-np.pi, np.pi)
     assert pend.y_range == (pend_box.low[2], pend_box.high[2]) == (-8.0, 8.0)
+
+
+def test_the_policy_map_is_the_first_action_dimension():
+    """plane_maps scales the policy map by the first action's bounds: with a 2-d action, the map must be a[:, 0]
+    (with one action, as in every task, any column would pass)."""
+    from gymnasium import spaces
+
+    from dove_ref import DOVE
+    from tests.builders import TINY_AGENT
+
+    obs_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float64)
+    agent = DOVE(obs_space, spaces.Box(np.array([-1.0, -2.0]), np.array([1.0, 2.0]), dtype=np.float64), TINY_AGENT)
+    obs = np.random.default_rng(0).uniform(-1.0, 1.0, (6, 3))
+    actions = agent.act(obs)
+    assert not np.array_equal(actions[:, 0], actions[:, 1])
+    np.testing.assert_array_equal(state_maps(agent, obs)["action"], actions[:, 0])
