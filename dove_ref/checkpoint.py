@@ -58,8 +58,9 @@ def _sub(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
 def _with_slow_copy(state: dict[str, np.ndarray], fresh: dict[str, np.ndarray], config: Config) -> dict:
     """`fresh` and, where the saved agent has V's slow copy, its arrays as V's (value_target/W0, ...): `improve`
     makes it for value_target_tau < 1, so every such checkpoint past episode 0 holds it, and none with tau = 1."""
-    episode = int(state["episode"]) if "episode" in state else 0
-    if config.value_target_tau == 1.0 or not (episode > 0 or any(k.startswith("value_target/") for k in state)):
+    episode = np.asarray(state.get("episode", 0))  # its own shape and dtype are _check_state's to name
+    past_first = episode.shape == () and episode.dtype.kind == "i" and episode > 0
+    if config.value_target_tau == 1.0 or not (past_first or any(k.startswith("value_target/") for k in state)):
         return fresh
     return {**fresh, **{f"value_target/{k[len('value/'):]}": v for k, v in fresh.items() if k.startswith("value/")}}
 

@@ -41,10 +41,15 @@ def net_params(case: Mapping[str, np.ndarray], net: str) -> Params:
     return {key[len(prefix):]: value for key, value in case.items() if key.startswith(prefix)}
 
 
+def _layer_number(name: str) -> int | None:
+    # i of W{i} or b{i} in ASCII digits (mlp.n_layers counts any str.isdigit name: check_case refuses the others)
+    return int(name[1:]) if name[:1] in ("W", "b") and name[1:].isascii() and name[1:].isdigit() else None
+
+
 def _layer_order(name: str) -> tuple[int, int, bool, str]:
     # W0, b0, W1, b1, ... in layer order; any other name after them, alphabetically
-    if name[:1] in ("W", "b") and name[1:].isdigit():
-        return 0, int(name[1:]), name[0] == "b", ""
+    if _layer_number(name) is not None:
+        return 0, _layer_number(name), name[0] == "b", ""
     return 1, 0, False, name
 
 
@@ -56,7 +61,7 @@ def adam_keys(case: Mapping[str, np.ndarray]) -> list[str]:
 # --- checking a case -----------------------------------------------------------------------------------
 def _layers(params: Params) -> int:
     # layers 0..k-1 from every W{i} and b{i}, so a missing W or b of any layer is named, not a shorter network
-    return 1 + max((int(key[1:]) for key in params if key[:1] in ("W", "b") and key[1:].isdigit()), default=0)
+    return 1 + max((i for i in map(_layer_number, params) if i is not None), default=0)
 
 
 def _kind(key: str) -> str | None:
@@ -145,10 +150,11 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
         raise ValueError(f"case: expected a mapping of key -> array (a dict, or an np.load of an .npz), got "
                          f"{type(case).__name__}")
     problems = _missing(case)
-    for key in case:  # W01 would read as layer 1 here and as one more layer in mlp.n_layers
+    for key in case:  # W01 would read as layer 1 here and as one more layer in mlp.n_layers, W² too
         head, _, name = key.partition("/")
-        if head in NETS and name[:1] in ("W", "b") and name[1:].isdigit() and name[1:] != str(int(name[1:])):
-            problems.append(f"{key}: a layer number with a leading zero; expected {name[0]}0, {name[0]}1, ...")
+        if head in NETS and name[:1] in ("W", "b") and name[1:].isdigit() and name[1:] != str(_layer_number(name)):
+            problems.append(f"{key}: not a layer key; expected {name[0]}0, {name[0]}1, ... (ASCII digits, no leading "
+                            "zero)")
     for key, value in case.items():
         problem = _value_problem(key, _kind(key), np.asarray(value))
         if problem is not None:

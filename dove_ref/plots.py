@@ -136,7 +136,8 @@ def plot_run(run_dir: Path) -> list[Path]:
     run = f"{summary['task']} {summary['variant']} seed {summary['seed']}" if summary else run_dir.name
     written = [plot_learning(records, run_dir / "learning_curve.png", run, goal)]
     # by episode number: by name, ep1000.npz would come before ep101.npz
-    map_files = {int(p.stem[2:]): p for p in (run_dir / "maps").glob("ep*.npz") if p.stem[2:].isdigit()}
+    map_files = {int(p.stem[2:]): p for p in (run_dir / "maps").glob("ep*.npz")
+                 if p.stem[2:].isascii() and p.stem[2:].isdigit()}
     if not map_files:
         return written
     config = read_config(run_dir)

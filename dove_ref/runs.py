@@ -31,7 +31,7 @@ from dove_ref.blocks import set_threads
 from dove_ref.checkpoint import load_checkpoint, save_checkpoint
 from dove_ref.checks import DivergenceError, EnvDataError
 from dove_ref.config import Config
-from dove_ref.flags import add_config_flags, directory, positive_int
+from dove_ref.flags import Once, add_config_flags, directory, positive_int
 from dove_ref.maps import plane_maps
 from dove_ref.run_files import (
     append_record,
@@ -64,12 +64,12 @@ def build_parser(task: Task, parents: Sequence[argparse.ArgumentParser] = ()) ->
     usage = "%(prog)s [--variant V] [--seed S] [--episodes K] [--out DIR] [--resume] [--plot] [--FIELD VALUE ...] "
     parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.", parents=list(parents),
                                      usage=usage + "(--help lists every flag)", allow_abbrev=False)
-    parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove",
+    parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove", action=Once,
                         help="dove (M particles, beta > 0), dve (beta = 0) or single (M = 1, beta = 0)")
-    parser.add_argument("--episodes", type=positive_int, dest="K", metavar="K", default=argparse.SUPPRESS,
+    parser.add_argument("--episodes", type=positive_int, dest="K", metavar="K", default=argparse.SUPPRESS, action=Once,
                         help=f"episodes to run (Config.K; default {task.config.K}); with --resume, the episodes the "
                              f"run goes on to, also without this flag ({task.config.K})")
-    parser.add_argument("--out", type=directory,
+    parser.add_argument("--out", type=directory, action=Once,
                         help="run directory (default runs/<task>-<variant>[-beta<b>][-M<M>]-seed<seed>: the name "
                              "holds beta and M only where they differ from the variant's and no other flag, so a "
                              "run there with other flags is refused; see --resume and --overwrite)")
@@ -81,7 +81,7 @@ def build_parser(task: Task, parents: Sequence[argparse.ArgumentParser] = ()) ->
                         help="replace a run already in --out (its files are removed first); without it, a run "
                              "that is not --resume refuses a directory that holds one")
     parser.add_argument("--quiet", action="store_true", help="no per-episode lines, no last line")
-    parser.add_argument("--elementwise-threads", type=positive_int, default=1, metavar="N",
+    parser.add_argument("--elementwise-threads", type=positive_int, default=1, metavar="N", action=Once,
                         help="share the networks' elementwise work among N threads (same numbers; see "
                              "dove_ref.blocks: faster only with OPENBLAS_THREAD_TIMEOUT=14 in the environment)")
     add_config_flags(parser, task.config, skip=("K",))

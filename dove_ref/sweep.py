@@ -193,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seeds", nargs="+", action=Once, type=seed_int, default=[0, 1, 2, 3, 4],
                         help="seeds to run, each once (default 0 1 2 3 4)")
     episodes = ", ".join(f"{name} {task.config.K}" for name, task in TASKS.items())
-    parser.add_argument("--episodes", type=positive_int,
+    parser.add_argument("--episodes", type=positive_int, action=Once,
                         help=f"episodes per run (Config.K; default the task's: {episodes}; an env id's "
                              f"{Config().K}); a finished run "
                              "of fewer episodes is continued to them")
@@ -203,9 +203,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "(--episodes), nor a beta or M that contradicts a variant (dve and single: beta 0; "
                              "single: M 1; dove: beta > 0, M > 1). A run directory of other "
                              "overrides is refused, naming the fields")
-    parser.add_argument("--workers", type=positive_int, help="parallel processes, >= 1 (default: all cores)")
-    parser.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster ('auto', 'local' or host:port)")
-    parser.add_argument("--out", type=directory, help="sweep directory (default runs/sweep-<task>)")
+    parser.add_argument("--workers", type=positive_int, action=Once,
+                        help="parallel processes, >= 1 (default: all cores)")
+    parser.add_argument("--ray", metavar="ADDRESS", action=Once,
+                        help="run on a Ray cluster ('auto', 'local' or host:port)")
+    parser.add_argument("--out", type=directory, action=Once, help="sweep directory (default runs/sweep-<task>)")
     parser.add_argument("--metric", nargs="+", action=Once,
                         help="record keys to tabulate (and plot) per run, e.g. mean_healthy for the hopper "
                              "(default: return and goal_steps for a task with a goal region; return and the task's "

@@ -77,8 +77,9 @@ def test_random_case_overrides_per_network():
         (lambda c: c.update({"adam/lr": np.array(0.0)}), "adam/lr: expected a value > 0, got 0.0"),
         (lambda c: c.update({"adam/beta2": np.array(1.0)}), "adam/beta2: expected a value in [0, 1), got 1.0"),
         (lambda c: c.update({"policy/W01": c["policy/W1"]}),  # was a KeyError 'W2' in mlp
-         "policy/W01: a layer number with a leading zero; expected W0, W1, ..."),
-        (lambda c: c.update({"value/b00": c["value/b0"]}), "value/b00: a layer number with a leading zero"),
+         "policy/W01: not a layer key; expected W0, W1, ... (ASCII digits, no leading zero)"),
+        (lambda c: c.update({"value/b00": c["value/b0"]}), "value/b00: not a layer key; expected b0, b1, ..."),
+        (lambda c: c.update({"model/W\u00b2": c["model/W1"]}), "model/W\u00b2: not a layer key"),  # int() refused it
     ],
 )
 def test_check_case_names_the_problem(mutate, message):

@@ -97,6 +97,7 @@ def test_bad_flags_are_argparse_errors_that_name_the_flag(tmp_path, capsys):
                            # argparse kept the last of these, and read an abbreviation and int()'s spellings
                            (["--B", "3"], "--B given twice"),
                            (["--gamma", "0.9", "--gamma", "0.95"], "--gamma given twice"),
+                           (["--episodes", "2"], "--episodes given twice"),
                            (["--gam", "0.9"], "unrecognized arguments: --gam 0.9"),
                            (["--seed", "\u0663"], "argument --seed: expected an integer, got '\u0663'"),
                            (["--T", "1_0"], "argument --T: expected an integer, got '1_0'"),

@@ -105,8 +105,11 @@ def test_a_sweep_out_of_an_empty_name_is_a_usage_error(tmp_path, monkeypatch, ca
     (["--set", "T=2"], "--set given twice; give all its values after one --set"),  # SET is one --set already
     (["--seeds", "1", "--seeds", "2"], "--seeds given twice"),
     (["--metric", "return", "--metric", "goal_steps"], "--metric given twice"),
+    (["--episodes", "1", "--episodes", "2"], "--episodes given twice"),  # and the other flags of one value
+    (["--workers", "1", "--workers", "2"], "--workers given twice"),
+    (["--seed", "0"], "unrecognized arguments: --seed 0"),  # an abbreviation of --seeds
 ])
-def test_a_list_flag_given_twice_is_refused_not_cut_to_its_last_use(flags, message, tmp_path, capsys):
+def test_a_flag_given_twice_or_cut_short_is_refused_not_cut_to_its_last_use(flags, message, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(small(tmp_path, *flags))
     assert message in capsys.readouterr().err and list(tmp_path.iterdir()) == []
