@@ -46,9 +46,16 @@ class MLPCache(NamedTuple):
     out: np.ndarray
 
 
+def layer_number(key: str) -> int | None:
+    """i of a layer key W{i} or b{i} (i in ASCII digits, no leading zero), else None."""
+    digits = key[1:]
+    canonical = digits.isascii() and digits.isdigit() and (digits == "0" or digits[0] != "0")
+    return int(digits) if key[:1] in ("W", "b") and canonical else None
+
+
 def n_layers(params: Params) -> int:
     """Number of affine layers (k + 1 for weights W0..Wk)."""
-    return sum(1 for key in params if key[0] == "W" and key[1:].isdigit())
+    return sum(1 for key in params if key[:1] == "W" and layer_number(key) is not None)
 
 
 def trainable_keys(params: Params) -> list[str]:

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from dove_ref.mlp import ACTIVATIONS, Params
+from dove_ref.mlp import ACTIVATIONS, Params, layer_number
 
 Case = dict[str, np.ndarray]
 
@@ -41,16 +41,10 @@ def net_params(case: Mapping[str, np.ndarray], net: str) -> Params:
     return {key[len(prefix):]: value for key, value in case.items() if key.startswith(prefix)}
 
 
-def _layer_number(name: str) -> int | None:
-    # i of W{i} or b{i} in ASCII digits (mlp.n_layers counts any str.isdigit name: check_case refuses the others)
-    return int(name[1:]) if name[:1] in ("W", "b") and name[1:].isascii() and name[1:].isdigit() else None
-
-
 def _layer_order(name: str) -> tuple[int, int, bool, str]:
     # W0, b0, W1, b1, ... in layer order; any other name after them, alphabetically
-    if _layer_number(name) is not None:
-        return 0, _layer_number(name), name[0] == "b", ""
-    return 1, 0, False, name
+    i = layer_number(name)
+    return (1, 0, False, name) if i is None else (0, i, name[0] == "b", "")
 
 
 def adam_keys(case: Mapping[str, np.ndarray]) -> list[str]:
@@ -61,7 +55,7 @@ def adam_keys(case: Mapping[str, np.ndarray]) -> list[str]:
 # --- checking a case -----------------------------------------------------------------------------------
 def _layers(params: Params) -> int:
     # layers 0..k-1 from every W{i} and b{i}, so a missing W or b of any layer is named, not a shorter network
-    return 1 + max((i for i in map(_layer_number, params) if i is not None), default=0)
+    return 1 + max((i for i in map(layer_number, params) if i is not None), default=0)
 
 
 def _kind(key: str) -> str | None:
@@ -150,9 +144,9 @@ def check_case(case: Mapping[str, np.ndarray]) -> None:
         raise ValueError(f"case: expected a mapping of key -> array (a dict, or an np.load of an .npz), got "
                          f"{type(case).__name__}")
     problems = _missing(case)
-    for key in case:  # W01 would read as layer 1 here and as one more layer in mlp.n_layers, W² too
+    for key in case:  # a typo of a layer key (W01, W²), which mlp would not count as a layer, is named
         head, _, name = key.partition("/")
-        if head in NETS and name[:1] in ("W", "b") and name[1:].isdigit() and name[1:] != str(_layer_number(name)):
+        if head in NETS and name[:1] in ("W", "b") and name[1:].isdigit() and layer_number(name) is None:
             problems.append(f"{key}: not a layer key; expected {name[0]}0, {name[0]}1, ... (ASCII digits, no leading "
                             "zero)")
     for key, value in case.items():
