@@ -26,6 +26,11 @@ from dove_ref.oracle_files import load_npz
 CHECKPOINT_VERSION = 1
 
 
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be read, or does not hold an agent for the run's spaces: the run's input is
+    wrong, not the code, so a run script reports it as a usage error (runs.main)."""
+
+
 def _rngs(agent: DOVE) -> dict[str, np.random.Generator]:
     members = {f"member{i}": rng for i, rng in enumerate(agent.member_rngs)}
     return {"start": agent.start_rng, "reset": agent.reset_rng, **members}
@@ -135,12 +140,12 @@ def load_checkpoint(
     project_states: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> DOVE:
     """Restore an agent saved by `save_checkpoint` (see `restore_agent` for `project_states`). ValueError
-    naming the file if it cannot be read or does not hold an agent for these spaces."""
+    naming the file (CheckpointError) if it cannot be read or does not hold an agent for these spaces."""
     state = _read(path)
     try:
         return restore_agent(state, observation_space, action_space, project_states)
     except ValueError as err:
-        raise ValueError(f"{path}: {err}") from err
+        raise CheckpointError(f"{path}: {err}") from err
 
 
 def _read(path: str | Path) -> dict[str, np.ndarray]:
@@ -148,17 +153,17 @@ def _read(path: str | Path) -> dict[str, np.ndarray]:
         return load_npz(path)  # every member, so that a corrupt one is found here, not in the middle of a run
     except (OSError, ValueError) as err:
         detail = str(err).removeprefix(f"{path}: ")  # load_npz's messages name the file too
-        raise ValueError(f"{path}: cannot be read as a checkpoint ({detail}); "
-                         "expected a checkpoint.npz that save_checkpoint wrote") from err
+        raise CheckpointError(f"{path}: cannot be read as a checkpoint ({detail}); "
+                              "expected a checkpoint.npz that save_checkpoint wrote") from err
 
 
 def checkpoint_header(path: str | Path) -> tuple[str | None, Config, int]:
     """(task name or None if not saved, Config, episodes done) of a checkpoint, without restoring the agent.
-    ValueError if any of its arrays cannot be read, or it holds no Config or episode counter."""
+    CheckpointError if any of its arrays cannot be read, or it holds no Config or episode counter."""
     state = _read(path)
     try:
         task = str(state["task"]) if "task" in state else None
         return task, Config.from_dict(json.loads(str(state["config"]))), int(state["episode"])
     except (KeyError, ValueError) as err:  # no such member; not JSON, or not a Config
-        raise ValueError(f"{path}: cannot be read as a checkpoint ({type(err).__name__}: {err}); "
-                         "expected a checkpoint.npz that save_checkpoint wrote") from err
+        raise CheckpointError(f"{path}: cannot be read as a checkpoint ({type(err).__name__}: {err}); "
+                              "expected a checkpoint.npz that save_checkpoint wrote") from err

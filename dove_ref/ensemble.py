@@ -129,7 +129,7 @@ def fit_model(
     target_floor: np.ndarray,
     adam: dict[str, float],
 ) -> tuple[Params, AdamState, np.ndarray]:
-    """Train every particle on eq. (1) for `steps` minibatch Adam steps. Returns losses (steps,)."""
+    """Train every particle on eq. (1) for `steps` minibatch Adam steps. Returns (model, opt, losses (steps,))."""
     if len(member_rngs) != model["W0"].shape[0]:  # one stream per particle
         raise ValueError(f"fit_model: expected {model['W0'].shape[0]} member_rngs, got {len(member_rngs)}")
     try:

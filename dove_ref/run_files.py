@@ -2,7 +2,7 @@
 
     config.json     the Config, strict JSON: an infinite value is written as the string "inf" (or "-inf")
     metrics.jsonl   one record per episode
-    summary.json    rewritten after every episode and at the end (`finished` says which)
+    summary.json    rewritten after every episode and at the end (`finished`: all K episodes done, or stopped)
     checkpoint.npz  the agent after the last finished episode, tied to its task (checkpoint.py)
     maps/epNNN.npz  the Figure 1 maps; *.png the figures of plots.plot_run
 
@@ -16,9 +16,13 @@ import dataclasses
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from dove_ref.checkpoint import checkpoint_header
 from dove_ref.config import Config
+
+if TYPE_CHECKING:  # for annotations only: importing tasks imports the envs
+    from dove_ref.tasks import Task
 
 RUN_FILES = ("config.json", "metrics.jsonl", "summary.json", "checkpoint.npz", "checkpoint.npz.tmp")
 FIGURES = ("learning_curve.png", "fig1_*.png")
@@ -72,7 +76,19 @@ def read_json(path: Path, what: str) -> object:
 
 
 SUMMARY_KEYS = ("task", "variant", "seed", "episodes", "returns", "goal_steps", "seconds", "finished")
-"""The keys of summary.json (`runs.summarize`) that every version of this package wrote and reads back."""
+"""The keys of summary.json (`summarize`) that every version of this package wrote and reads back."""
+
+
+def summarize(task: Task, variant: str, cfg: Config, records: list[dict], seconds: float,
+              stopped: str | None = None) -> dict:
+    """summary.json: whether the task has a goal region, first_reward_episode (first with any goal step, or
+    None), returns, goal_steps, the seconds of every session of the run, and `stopped`: None, or the
+    DivergenceError that ended the run (a stopped run counts as finished: run again, it would diverge again,
+    bit for bit)."""
+    return {"task": task.name, "env_id": task.env_id, "goal": task.goal, "variant": variant, "seed": cfg.seed,
+            "episodes": len(records), "first_reward_episode": first_reward_episode(records),
+            "returns": [r["return"] for r in records], "goal_steps": [r["goal_steps"] for r in records],
+            "seconds": seconds, "finished": len(records) >= cfg.K or stopped is not None, "stopped": stopped}
 
 
 def read_config(run_dir: Path) -> Config | None:

@@ -6,7 +6,7 @@ An example is a `Task` (an env id and the Config defaults we chose for it) hande
     DIR/metrics.jsonl    one JSON object per episode (episode is 1-based)
     DIR/summary.json     first_reward_episode, returns, goal_steps, ...; after every episode and at the end
     DIR/checkpoint.npz   the agent after the last finished episode (atomic; `--resume` continues it)
-    DIR/maps/epNNN.npz   for tasks with a 2-d state plane: the Figure 1 maps after each episode
+    DIR/maps/epNNN.npz   with a 2-d state plane (task.plane): the Figure 1 maps at ep000 (untrained), after each episode
     DIR/*.png            with --plot (a later episode removes them: --plot draws them again)
 
 and prints one `key=value` line per episode. A fresh run refuses a directory that holds a run unless
@@ -28,7 +28,7 @@ import numpy as np
 
 from dove_ref.agent import DOVE
 from dove_ref.blocks import set_threads
-from dove_ref.checkpoint import load_checkpoint, save_checkpoint
+from dove_ref.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from dove_ref.checks import DivergenceError, EnvDataError
 from dove_ref.config import Config
 from dove_ref.flags import Once, add_config_flags, directory, positive_int
@@ -37,12 +37,12 @@ from dove_ref.run_files import (
     append_record,
     check_run_dir,
     clear_run,
-    first_reward_episode,
     make_dir,
     read_records,
     read_summary,
     remove_figures,
     run_metric,
+    summarize,
     write_json,
     write_records,
 )
@@ -143,25 +143,14 @@ def _progress(phase: str, done: int, total: int) -> None:
         sys.stderr.flush()
 
 
-def summarize(task: Task, variant: str, cfg: Config, records: list[dict], seconds: float,
-              stopped: str | None = None) -> dict:
-    """summary.json: whether the task has a goal region, first_reward_episode (first with any goal step, or
-    None), returns, goal_steps, the seconds of every session of the run, and `stopped`: None, or the
-    DivergenceError that ended the run (a stopped run counts as finished: run again, it would diverge again,
-    bit for bit)."""
-    return {"task": task.name, "env_id": task.env_id, "goal": task.goal, "variant": variant, "seed": cfg.seed,
-            "episodes": len(records), "first_reward_episode": first_reward_episode(records),
-            "returns": [r["return"] for r in records], "goal_steps": [r["goal_steps"] for r in records],
-            "seconds": seconds, "finished": len(records) >= cfg.K or stopped is not None, "stopped": stopped}
-
-
 def run(task: Task, cfg: Config, out: Path, *, variant: str = "dove", plot: bool = False,
         resume: bool = False, overwrite: bool = False, quiet: bool = False) -> dict:
     """Train DOVE on the task for cfg.K episodes, writing the run directory. Returns the summary.
 
     `resume` continues the run in `out` (ValueError if it has no checkpoint, is another task's or another
-    Config's but for K, or has more than cfg.K episodes); otherwise `out` must hold no run, or `overwrite`
-    removes the one there first (run_files.check_run_dir). ValueError too if `out` cannot be made."""
+    Config's but for K, or has more than cfg.K episodes; CheckpointError if its checkpoint cannot be restored);
+    otherwise `out` must hold no run, or `overwrite` removes the one there first (run_files.check_run_dir).
+    ValueError too if `out` cannot be made."""
     check_run_dir(task.name, cfg, out, resume=resume, overwrite=overwrite)
     make_dir(out)
     env = task.make_env()
@@ -266,10 +255,10 @@ def failed(err: EnvDataError | MemoryError, *, sweep: bool = False) -> str:
 
 
 def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.ArgumentParser] = ()) -> dict:
-    """Parse the command line and run; the body of every example script (it keeps freed memory in the
-    process, see `keep_freed_memory`, and sets `blocks.set_threads` from --elementwise-threads). Bad flags,
-    a run directory the run may not write (or whose checkpoint cannot be read), an env whose package is
-    missing and a missing matplotlib for --plot are argparse errors, before any training."""
+    """Parse the command line and run: every example script's body (it keeps freed memory, `keep_freed_memory`,
+    and sets `blocks.set_threads` from --elementwise-threads). Bad flags, a run directory the run may not write,
+    a checkpoint that cannot be restored, an env whose package is missing and a missing matplotlib for --plot
+    are argparse errors, before any training."""
     parser = build_parser(task, parents)
     args = parser.parse_args(argv)
     try:
@@ -293,6 +282,8 @@ def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.A
         exit_interrupted(_how_to_go_on(out))
     except (EnvDataError, MemoryError) as err:  # the env's or the sizes' fault, not the code's: no traceback
         raise SystemExit(failed(err)) from None
+    except CheckpointError as err:  # an array that check_run_dir's header did not read: still before any training
+        parser.error(str(err))
     if summary["stopped"] is not None:  # exit status 1, with the message unless `run` printed it
         raise SystemExit(f"# stopped: {summary['stopped']}" if args.quiet else 1)
     if not args.quiet:

@@ -74,6 +74,27 @@ def test_a_checkpoint_with_a_corrupt_array_is_an_error_before_the_run(tmp_path, 
     assert len(records(tmp_path)) == 1  # the run did not start
 
 
+def test_a_checkpoint_the_agent_cannot_restore_is_a_usage_error_before_the_run(tmp_path, capsys):
+    """Arrays that read but are not the agent's (missing, NaN, extra): a usage error naming the array, as the
+    README says, and the run does not start; it was a traceback from restore_agent."""
+    task = tiny_task()
+    main(task, tiny_argv(tmp_path))
+    path = tmp_path / "checkpoint.npz"
+    state = load_npz(path)
+    w0 = state["policy/W0"]
+    for state_now, message in (
+            ({k: v for k, v in state.items() if k != "policy/W0"}, "no array 'policy/W0'"),
+            ({**state, "policy/W0": np.full_like(w0, np.nan)}, "'policy/W0' holds NaN or inf"),
+            ({**state, "policy/W9": w0}, "unexpected arrays ['policy/W9']")):
+        save_npz(path, state_now)
+        with pytest.raises(SystemExit) as exit_info:
+            main(task, [*tiny_argv(tmp_path, episodes=2), "--resume"])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err
+        assert f"error: {path}: checkpoint: {message}" in err and "Traceback" not in err, err
+        assert len(records(tmp_path)) == 1  # the run did not start
+
+
 def test_load_checkpoint_names_an_array_it_cannot_restore(tmp_path):
     task = tiny_task()
     run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
