@@ -7,9 +7,9 @@ its action first has the other sign than its first action (or is 0); the run is 
 best schedule that begins with that push, over as many steps as the run's episodes have (200, or its
 Config.N if fewer; examples/probes.md, "Why the hold is short").
 
-With --value, each run's V is also set against what its policy really gets: at the states that the
-schedules (k, j = 0, 2, ..., 60) reach in the rollout's T steps, V(s) and the policy's discounted return in the env
-from s (to gamma^t < 1e-3). It prints their correlation and means, and the real T-step value (schedule
+With --value, each run's V is also set against what its policy really gets: at the distinct states that the
+schedules (k, j = 0, 2, ..., 60) reach in the rollout's T steps (`states` of them), V(s) and the policy's discounted
+return in the env from s (to gamma^t < 1e-3). It prints their correlation and means, and the real T-step value (schedule
 rewards + gamma^T return) of the schedule that V ranks first (reward sums + gamma^T V) and of the best. For a
 push of all T steps to the left and one to the right, it prints both: how V ranks them (`push_left_value`,
 `push_right_value`) and what they are worth (`push_left_real`, `push_right_real`).
@@ -161,20 +161,23 @@ def value_check(agent: DOVE, max_push: int = 60, every: int = 2) -> dict[str, fl
     gamma, T = agent.config.gamma, agent.config.T
     pushes = np.arange(0, max_push + 1, every)
     k, j = (a.ravel() for a in np.meshgrid(pushes, pushes, indexing="ij"))
-    values, returns, reward_sums = [], [], []
+    ends, reward_sums = [], []
     for sign in (-1.0, 1.0):
         steps = list(schedule_steps(sign, k, j, T))
-        s_T = steps[-1][2]
-        values.append(predict(agent.value, s_T)[:, 0])
-        returns.append(policy_returns(agent, s_T))
+        ends.append(steps[-1][2])
         reward_sums.append(sum(gamma**t * car.reward(s, a) for t, (s, a, _) in enumerate(steps)))
-    v, ret, r = (np.concatenate(x) for x in (values, returns, reward_sums))
+    s_T, r = np.concatenate(ends), np.concatenate(reward_sums)
+    # many schedules end in one state (every k >= T, say): the correlation and means weigh each state once
+    states, which = np.unique(s_T, axis=0, return_inverse=True)
+    v_states, ret_states = predict(agent.value, states)[:, 0], policy_returns(agent, states)
+    v, ret = v_states[which.ravel()], ret_states[which.ravel()]
     real, seen = r + gamma**T * ret, r + gamma**T * v
     left, right = 0, k.size  # k = j = 0: one push for all T steps, left in the first block, right in the second
     # nan where V or the return is the same at every state: no correlation to speak of (and no NumPy warning)
-    corr = float(np.corrcoef(v, ret)[0, 1]) if v.std() > 0 and ret.std() > 0 else float("nan")
-    return {"corr_value_return": corr, "mean_value": float(v.mean()),
-            "mean_return": float(ret.mean()), "value_pick_real": float(real[np.argmax(seen)]),
+    varied = v_states.std() > 0 and ret_states.std() > 0
+    corr = float(np.corrcoef(v_states, ret_states)[0, 1]) if varied else float("nan")
+    return {"states": len(states), "corr_value_return": corr, "mean_value": float(v_states.mean()),
+            "mean_return": float(ret_states.mean()), "value_pick_real": float(real[np.argmax(seen)]),
             "best_real": float(real.max()), "push_left_value": float(seen[left]),
             "push_right_value": float(seen[right]), "push_left_real": float(real[left]),
             "push_right_real": float(real[right])}
@@ -206,8 +209,8 @@ def main(argv: list[str] | None = None) -> None:
                   f"k={k} goal_steps={int(in_goal.sum())} best_with_that_push={best} best_j={j} "
                   f"first_goal_step={first_goal} goal_exits={exits}", flush=True)
         if args.value:
-            print(f"value run={run_dir} " + " ".join(f"{key}={x:.3f}" for key, x in value_check(agent).items()),
-                  flush=True)
+            print(f"value run={run_dir} " + " ".join(f"{key}={x:.3f}" if isinstance(x, float) else f"{key}={x}"
+                                                     for key, x in value_check(agent).items()), flush=True)
 
 
 if __name__ == "__main__":

@@ -123,13 +123,13 @@ def test_policy_returns_equal_the_discounted_rewards_of_the_env_stepped_with_the
 def test_the_value_check_prints_the_value_against_the_policys_returns(car_run, capsys):
     load_schedules().main(["--value", str(car_run)])
     line = capsys.readouterr().out.splitlines()[-1]
-    assert line.startswith(f"value run={car_run} corr_value_return=")
+    assert line.startswith(f"value run={car_run} states=")
     numbers = dict(item.split("=") for item in line.split()[2:])
-    assert list(numbers) == ["corr_value_return", "mean_value", "mean_return", "value_pick_real", "best_real",
+    assert list(numbers) == ["states", "corr_value_return", "mean_value", "mean_return", "value_pick_real", "best_real",
                              "push_left_value", "push_right_value", "push_left_real", "push_right_real"]
     schedules = load_schedules()
     expected = schedules.value_check(schedules.load_car_run(car_run)[0])
-    assert numbers == {key: f"{x:.3f}" for key, x in expected.items()}  # each the value_check of the run's agent
+    assert numbers == {key: f"{x:.3f}" if key != "states" else str(x) for key, x in expected.items()}
     assert -1.0 <= expected["corr_value_return"] <= 1.0 and expected["best_real"] >= expected["value_pick_real"]
 
 
@@ -168,6 +168,18 @@ def test_value_check_ranks_a_full_push_either_way_as_the_env_stepped_by_hand(car
         value, real, _ = full_push_by_hand(agent, sign)
         assert got[f"push_{name}_value"] == pytest.approx(value, rel=1e-12, abs=1e-15)
         assert got[f"push_{name}_real"] == pytest.approx(real, rel=1e-12, abs=1e-15)
+
+
+def test_value_check_weighs_each_state_once_however_many_schedules_reach_it(car_run):
+    """Pushes of T steps or more reach no new state in T steps: schedules up to 2T add only copies of the states
+    up to T, which leave the correlation and the means as they were (weighted per schedule, they moved them)."""
+    schedules = load_schedules()
+    agent, _ = schedules.load_car_run(car_run)
+    T = agent.config.T
+    up_to_T, up_to_2T = (schedules.value_check(agent, max_push=n, every=1) for n in (T, 2 * T))
+    assert up_to_T["states"] == up_to_2T["states"] < 2 * (T + 1) ** 2
+    for key in ("states", "corr_value_return", "mean_value", "mean_return", "best_real"):
+        assert up_to_2T[key] == pytest.approx(up_to_T[key], rel=1e-12, abs=1e-15), key
 
 
 def test_the_script_reads_a_run_of_shorter_episodes_against_schedules_of_as_many_steps(tmp_path, capsys):
