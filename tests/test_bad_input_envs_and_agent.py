@@ -113,6 +113,8 @@ def test_overflowing_ucb_targets_stop_the_run_as_a_divergence():
         (lambda: sparse_pendulum.SparsePendulumEnv().step("1.5"), "expected a numeric action"),
         (lambda: sparse_pendulum.SparsePendulumEnv().step(True), "expected a numeric action"),
         (lambda: sparse_pendulum.SparsePendulumEnv().step(np.array([1 + 1j])), "expected a numeric action"),
+        (lambda: sparse_pendulum.SparsePendulumEnv().step(np.array([True])), "expected a numeric action"),
+        (lambda: dove_envs.mountain_car_goal(np.array([[True, False]])), "expected a numeric array"),
         (lambda: dove_envs.pendulum_dynamics([["3.0", "0"]], [["1.5"]]), "state .*expected a numeric array"),
         # ... also inside a list, where NumPy makes a bool an int, or in an object array
         (lambda: hopper.HopperEnv().step([True, 0, 0]), r"expected a numeric action .*bool True is not a real"),
@@ -122,6 +124,7 @@ def test_overflowing_ucb_targets_stop_the_run_as_a_divergence():
         (lambda: hopper.HopperEnv(healthy_z_range="12"), r"healthy_z_range must be a pair \(low, high\), got '12'"),
         (lambda: hopper.HopperEnv(healthy_z_range={0.5: 1, 2.0: 2}), "healthy_z_range must be a pair"),
         (lambda: hopper.HopperEnv(healthy_z_range=("0.5", 2)), "healthy_z_range must be a pair"),
+        (lambda: hopper.HopperEnv(healthy_z_range=(0.5, 0.5)), r"healthy_z_range must be a pair .* with low < high"),
         (lambda: sparse_pendulum.SparsePendulumEnv(ctrl_cost_weight="0.5"), "must be a finite number >= 0, got '0.5'"),
         # the pure reward functions check their weight as the constructors do
         (lambda: dove_envs.pendulum_reward(np.zeros(2), np.zeros(1), np.nan), "pendulum reward: ctrl_cost_weight"),

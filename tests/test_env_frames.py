@@ -54,3 +54,13 @@ def test_mountain_car_frame_draws_the_car_at_its_position_on_the_track():
     cols, rows = np.array(centres).T
     assert np.all(np.diff(cols) > 0)
     assert np.array_equal(np.argsort(-rows), np.argsort(np.sin(3 * np.array(xs))))
+
+
+def test_a_reset_clears_the_last_episodes_torque_bar():
+    env = sparse_pendulum.SparsePendulumEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    env.step(np.array([2.0], dtype=np.float32))
+    assert not np.array_equal(env.render(), first)  # the bar, and the rod a little turned
+    env.reset(seed=0)
+    assert np.array_equal(env.render(), first)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import dove_envs  # noqa: F401  (registers the envs)
 import gymnasium as gym
 import numpy as np
@@ -12,9 +14,9 @@ from gymnasium.utils import seeding
 
 ID = "dove_envs/Hopper-v0"
 MAX_PENETRATION = 0.03
+"""Bound on any shape's depth in the ground (m); measured 0.6-1.3 cm over 10,000 bang-bang steps."""
 EXACT = {"rel": 1e-12, "abs": 1e-15}
 """pytest.approx tolerances for quantities that float64 computes to rounding (sums, products of constants)."""
-"""Bound on any shape's depth in the ground (m); measured 0.6-1.3 cm over 10,000 bang-bang steps."""
 MAX_JOINT_GAP = 0.02
 """Bound on the distance between the two anchors of a hinge (m); measured about 4 mm."""
 
@@ -251,3 +253,52 @@ def test_a_hopper_state_on_a_healthy_bound_is_unhealthy():
         assert not env._healthy(q, np.zeros(6)), (index, bound)
         q[index] = np.nextafter(bound, qpos[index])
         assert env._healthy(q, np.zeros(6)), (index, bound)
+
+
+def test_the_body_has_hopper_v5s_joints_frictions_and_gravity():
+    """The values of Hopper-v5's hopper.xml (joint ranges, damping 1, the foot's friction 2, no contact between
+    the links) and MuJoCo's gravity, written out: the tests above bound the motion, and passed with each changed."""
+    body = hopper.HopperEnv()._body
+    constraints = body.space.constraints
+    limits = [(c.min, c.max) for c in constraints if isinstance(c, pymunk.RotaryLimitJoint)]
+    np.testing.assert_allclose(limits, np.radians([(-150.0, 0.0), (-150.0, 0.0), (-45.0, 45.0)]), rtol=0, atol=1e-15)
+    assert [c.damping for c in constraints if isinstance(c, pymunk.DampedRotarySpring)] == [1.0, 1.0, 1.0]
+    assert [s.friction for s in body.shapes] == [1.0, 1.0, 1.0, 2.0]  # MuJoCo's max(0.9, floor 1) and foot 2
+    assert [s.filter.group for s in body.shapes] == [1, 1, 1, 1]  # one group: the links never collide
+    assert tuple(body.space.gravity) == (0.0, -9.81) and body.space.collision_slop == 0.002
+
+
+def test_the_first_step_from_rest_is_free_fall():
+    """Started 4 cm above the ground with no noise: one 8 ms step of no torque drops at g, no contact."""
+    env = hopper.HopperEnv(reset_noise_scale=0.0)
+    env.reset(seed=0)
+    obs, *_, info = env.step(np.zeros(3))
+    assert info["max_penetration"] == 0.0
+    assert hopper_body.coordinates(env._body)[1][1] == pytest.approx(-9.81 * hopper_body.DT, **EXACT)
+    assert obs[6] == np.float32(-9.81 * hopper_body.DT)
+
+
+def test_the_thigh_stops_at_its_limit():
+    env = hopper.HopperEnv(reset_noise_scale=0.0)
+    env.reset(seed=0)
+    for _ in range(300):
+        obs, *_ = env.step(np.array([-1.0, 0.0, 0.0]))
+    assert obs[2] == pytest.approx(math.radians(-150.0), abs=1e-3)  # measured -2.61802 (pymunk 7.4)
+
+
+def test_max_penetration_is_the_deepest_of_the_four_substeps():
+    """info["max_penetration"] bounds the contacts of every 2 ms substep, not of the last one only."""
+    env = hopper.HopperEnv()
+    env.reset(seed=0)
+    space, step, depths = env._body.space, env._body.space.step, []
+
+    def step_and_measure(dt: float) -> None:
+        step(dt)
+        depths.append(-min(shape.cache_bb().bottom for shape in env._body.shapes))
+
+    space.step = step_and_measure
+    rng = np.random.default_rng(0)
+    for t in range(200):
+        depths.clear()
+        info = env.step(rng.choice([-1.0, 1.0], size=3).astype(np.float32))[4]
+        assert len(depths) == hopper_body.FRAME_SKIP and info["max_penetration"] == max(0.0, *depths), t

@@ -144,6 +144,19 @@ def test_bad_actions_raise_a_clear_value_error(env_id, kind):
         assert str(np.shape(BAD_ACTIONS[kind](shape))) in message
 
 
+@pytest.mark.parametrize("env_id", IDS)
+def test_finite_actions_beyond_float32_are_clipped_to_its_range_without_a_warning(env_id):
+    """A finite 1e300 is the box's bound, as a float32 max would be: clipped before the cast, which would overflow
+    to inf with a RuntimeWarning (an error under -W error)."""
+    env, reference = gym.make(env_id), gym.make(env_id)
+    env.reset(seed=0)
+    reference.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        obs = env.step(np.full(ACTION_SHAPES[env_id], 1e300))[0]
+    assert np.array_equal(obs, reference.step(reference.action_space.high)[0])
+
+
 @pytest.mark.parametrize("env_id", ["dove_envs/SparsePendulum-v0", "dove_envs/SparseMountainCar-v0"])
 def test_one_dim_actions_accept_scalars_and_any_shape_with_one_element(env_id):
     states = []
