@@ -37,7 +37,7 @@ from dove_ref.mlp import trainable_keys
 from dove_ref.networks import squash_penalty
 from dove_ref.oracle_cases import NETS, Case, adam_keys, check_case, net_params
 from dove_ref.oracle_compare import Discrepancy, compare, discrepancies, format_table, select
-from dove_ref.oracle_files import EXPECTED_PREFIX, export, load, load_npz, main, save_npz
+from dove_ref.oracle_files import EXPECTED_PREFIX, export, load, load_npz, load_reference, main, save_npz
 from dove_ref.oracle_random import random_case
 from dove_ref.rollout import ucb_rollout, ucb_rollout_backward
 from dove_ref.value import value_loss
@@ -45,11 +45,12 @@ from dove_ref.value import value_loss
 # The public API. NETS, Case, adam_keys, check_case, net_params come from dove_ref.oracle_cases;
 # random_case from dove_ref.oracle_random;
 # Discrepancy, compare, discrepancies, format_table, select from dove_ref.oracle_compare;
-# EXPECTED_PREFIX, export, load, load_npz, main, save_npz from dove_ref.oracle_files.
+# EXPECTED_PREFIX, export, load, load_npz, load_reference, main, save_npz from dove_ref.oracle_files.
 __all__ = [
     "CASE_KEYS", "EXPECTED_PREFIX", "FORMAT_VERSION", "GOLDEN_CASES", "NETS", "OUTPUT_KEYS", "Case", "Discrepancy",
     "adam_keys", "check_case", "compare", "discrepancies", "evaluate", "export", "format_table", "key_table", "load",
-    "load_npz", "main", "net_params", "output_keys", "random_case", "save_npz", "select", "write_golden",
+    "load_npz", "load_reference", "main", "net_params", "output_keys", "random_case", "save_npz", "select",
+    "write_golden",
 ]
 
 

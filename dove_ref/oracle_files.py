@@ -24,7 +24,7 @@ from dove_ref.mlp import ACTIVATIONS
 from dove_ref.oracle_cases import check_case
 from dove_ref.oracle_compare import compare, discrepancies, select
 
-__all__ = ["EXPECTED_PREFIX", "export", "load", "load_npz", "main", "save_npz"]
+__all__ = ["EXPECTED_PREFIX", "export", "load", "load_npz", "load_reference", "main", "save_npz"]
 
 EXPECTED_PREFIX = "expected/"
 """In an exported file, `evaluate`'s outputs are stored as `expected/{output key}`."""
@@ -112,11 +112,17 @@ def _opened(path: str, what: str, read: Callable[[str], _R]) -> _R:
         raise ValueError(f"{path}: cannot be read as {what} ({err.strerror or err})") from err
 
 
-def _load_expected(path: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    # a file without expected/* outputs would compare nothing and pass: refuse it like a wrong format_version
-    case, expected = _opened(path, "an oracle case file", load)
+def load_reference(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(case, expected) of a file written by `export`, fit to check another implementation against: ValueError
+    naming the file if it cannot be read (`load`), holds no expected outputs (it would compare nothing and
+    pass) or an invalid case (`check_case`: the outputs of an invalid case are no reference)."""
+    case, expected = _opened(str(path), "an oracle case file", load)
     if not expected:
         raise ValueError(f"{path}: no {EXPECTED_PREFIX}* keys, nothing to compare; write it with export")
+    try:
+        check_case(case)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from err
     return case, expected
 
 
@@ -179,11 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "check":
         try:
-            case, expected = _load_expected(args.case)
-            try:
-                check_case(case)  # expected outputs of an invalid case are no reference
-            except ValueError as err:
-                raise ValueError(f"{args.case}: {err}") from err
+            case, expected = load_reference(args.case)
             if args.only is not None:
                 try:
                     expected = select(expected, args.only)
@@ -209,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         status = 0
         for path in args.files:
             try:
-                case, expected = _load_expected(path)
+                case, expected = load_reference(path)
                 try:
                     actual = oracle.evaluate(case)
                 except ValueError as err:  # an invalid case: say which file holds it

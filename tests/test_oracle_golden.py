@@ -84,11 +84,16 @@ def test_torch_oracle_takes_help_and_refuses_an_unreadable_file(tmp_path, capsys
         script.main(["--help"])
     assert helped.value.code == 0 and "golden files (.npz)" in capsys.readouterr().out
     (tmp_path / "text.npz").write_text("not an archive")
-    for path in (tmp_path / "missing.npz", tmp_path / "text.npz"):
+    case = oracle.random_case(0, n=2, m=1, M=2, B=2, T=1, hidden=(3,), batch=2)
+    oracle.export(tmp_path / "no_outputs.npz", case, {})  # it printed OK, having compared nothing
+    oracle.export(tmp_path / "no_T.npz", {k: v for k, v in case.items() if k != "T"}, oracle.evaluate(case))
+    for path, why in ((tmp_path / "missing.npz", "cannot be read as an oracle case file"),
+                      (tmp_path / "text.npz", "not an .npz file"), (tmp_path / "no_outputs.npz", "no expected/* keys"),
+                      (tmp_path / "no_T.npz", "invalid oracle case")):
         with pytest.raises(SystemExit) as refused:
             script.main([str(path)])
         assert refused.value.code == 2
-        assert f"{path}: cannot be read as a golden file" in capsys.readouterr().err
+        assert f"{path}: cannot be read as a golden file ({why}" in capsys.readouterr().err
 
 
 def test_golden_into_a_path_through_a_file_is_a_usage_error(tmp_path, capsys):

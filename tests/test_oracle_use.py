@@ -144,6 +144,20 @@ def test_cli_check_refuses_an_invalid_case_as_verify_does(tmp_path, capsys):
     assert err.startswith(f"error: {case_path}: invalid oracle case:") and "s0: expected float64, got float32" in err
 
 
+def test_load_reference_returns_a_valid_exported_case_and_refuses_what_check_refuses(tmp_path):
+    case = small_case()
+    oracle.export(tmp_path / "case.npz", case)
+    loaded, expected = oracle.load_reference(tmp_path / "case.npz")
+    assert loaded.keys() == case.keys() and all(np.array_equal(loaded[k], case[k]) for k in case)
+    assert expected.keys() == oracle.evaluate(case).keys()
+    oracle.export(tmp_path / "empty.npz", case, {})
+    with pytest.raises(ValueError, match=r"empty.npz: no expected/\* keys, nothing to compare"):
+        oracle.load_reference(tmp_path / "empty.npz")
+    oracle.export(tmp_path / "bad.npz", {**case, "gamma": np.array(1.5)}, expected)
+    with pytest.raises(ValueError, match=r"bad.npz: invalid oracle case:\n  gamma"):
+        oracle.load_reference(tmp_path / "bad.npz")
+
+
 def test_cli_golden_writes_into_the_checkouts_directory_by_default_whatever_the_cwd(tmp_path, capsys, monkeypatch):
     checkout = tmp_path / "checkout" / "tests" / "golden"  # stands in for dove_ref's own checkout
     monkeypatch.setattr(oracle_files, "GOLDEN_DIR", checkout)
