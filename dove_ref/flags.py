@@ -37,6 +37,13 @@ class Once(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
+def check_unique(name: str, values: list) -> None:
+    """ValueError naming the values that list flag --name was given more than once (`--seeds 0 0`)."""
+    repeated = sorted({str(v) for v in values if values.count(v) > 1})
+    if repeated:
+        raise ValueError(f"--{name}: {', '.join(repeated)} given more than once; expected each once")
+
+
 def _digits(text: str) -> int | None:
     # the integer that `text` spells in ASCII digits, else None ('²' and '٣' are digits to str.isdigit)
     text = text.strip()

@@ -56,13 +56,15 @@ VARIANTS: dict[str, dict[str, object]] = {"dove": {}, "dve": {"beta": 0.0}, "sin
 a single particle with a greedy value (Appendix C)."""
 
 
-def build_parser(task: Task, parents: Sequence[argparse.ArgumentParser] = ()) -> argparse.ArgumentParser:
+def build_parser(task: Task, parents: Sequence[argparse.ArgumentParser] = (),
+                 prog: str | None = None) -> argparse.ArgumentParser:
     """--episodes, --seed, --beta, --M, --variant, --out, --plot, --resume, --overwrite, --quiet,
     --elementwise-threads, every Config field (flags.add_config_flags), and the flags of `parents` (a script's
-    own, such as hopper.py's --reward: listed in --help, parsed and not used here)."""
+    own, such as hopper.py's --reward: listed in --help, parsed and not used here). `prog`: the usage line's
+    command (default the script's name), with the arguments before the flags (`any_env.py Pendulum-v1`)."""
     # a short usage line: argparse's own lists every Config field (about 40 lines) above each usage error
     usage = "%(prog)s [--variant V] [--seed S] [--episodes K] [--out DIR] [--resume] [--plot] [--FIELD VALUE ...] "
-    parser = argparse.ArgumentParser(description=f"DOVE on {task.env_id}.", parents=list(parents),
+    parser = argparse.ArgumentParser(prog=prog, description=f"DOVE on {task.env_id}.", parents=list(parents),
                                      usage=usage + "(--help lists every flag)", allow_abbrev=False)
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="dove", action=Once,
                         help="dove (M particles, beta > 0), dve (beta = 0) or single (M = 1, beta = 0)")
@@ -254,12 +256,13 @@ def failed(err: EnvDataError | MemoryError, *, sweep: bool = False) -> str:
     return f"# failed: {'out of memory: ' if memory else ''}{getattr(err, 'cause', err)}\n# stopped: {then}"
 
 
-def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.ArgumentParser] = ()) -> dict:
+def main(task: Task, argv: list[str] | None = None, parents: Sequence[argparse.ArgumentParser] = (),
+         prog: str | None = None) -> dict:
     """Parse the command line and run: every example script's body (it keeps freed memory, `keep_freed_memory`,
     and sets `blocks.set_threads` from --elementwise-threads). Bad flags, a run directory the run may not write,
     a checkpoint that cannot be restored, an env whose package is missing and a missing matplotlib for --plot
     are argparse errors, before any training."""
-    parser = build_parser(task, parents)
+    parser = build_parser(task, parents, prog)
     args = parser.parse_args(argv)
     try:
         cfg = config_from_args(task, args)

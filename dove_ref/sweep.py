@@ -27,7 +27,7 @@ from dove_ref.agent import record_keys
 from dove_ref.checkpoint import checkpoint_header
 from dove_ref.checks import EnvDataError
 from dove_ref.config import Config
-from dove_ref.flags import Once, directory, parse_field, positive_int, seed_int
+from dove_ref.flags import Once, check_unique, directory, parse_field, positive_int, seed_int
 from dove_ref.plots import table, variant_table
 from dove_ref.run_files import (
     SWEEP_FIGURES,
@@ -50,12 +50,6 @@ NOT_SET = {"seed": "--seeds", "K": "--episodes"}
 
 
 run_dir = sweep_run_dir  # OUT/<variant>-seed<seed>
-
-
-def _check_unique(name: str, values: list) -> None:
-    repeated = sorted({str(v) for v in values if values.count(v) > 1})
-    if repeated:  # two workers would write one run directory at once
-        raise ValueError(f"--{name}: {', '.join(repeated)} given more than once; expected each once")
 
 
 def _status(task_name: str, cfg: Config, directory: Path) -> str:
@@ -90,8 +84,8 @@ def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
     if "seed" in (overrides or {}):
         raise ValueError("overrides: seed is set by --seeds, not per sweep")
     check_variants(variants, overrides or {})
-    _check_unique("variants", variants)
-    _check_unique("seeds", seeds)
+    check_unique("variants", variants)  # two workers would write one run directory at once
+    check_unique("seeds", seeds)
     found = {p.relative_to(out).parts[0] for p in run_files(Path(out))} - {"summary.json"}
     if summary_kind(out) == "run":  # not a sweep's own list of its runs (nor a damaged file, written over)
         found.add("summary.json")

@@ -21,12 +21,14 @@ from dove_ref.tasks import get_task
 USAGE = "usage: python examples/any_env.py ENV_ID [flags]"
 
 if __name__ == "__main__":
-    if sys.argv[1:2] in ([], ["-h"], ["--help"]):
+    if sys.argv[1:2] in (["-h"], ["--help"]):
         print(f"{USAGE}\n\n{__doc__}flags: python examples/any_env.py ENV_ID --help")
-        sys.exit(0 if sys.argv[1:] else 2)
+        sys.exit(0)
     try:
+        if len(sys.argv) < 2:
+            raise ValueError("an env id is needed (--help says more)")
         task = get_task(sys.argv[1])
     except ValueError as err:
         print(f"{USAGE}\nany_env.py: error: {err}", file=sys.stderr)
         sys.exit(2)  # a usage error, as argparse's
-    main(task, sys.argv[2:])
+    main(task, sys.argv[2:], prog=f"any_env.py {sys.argv[1]}")

@@ -83,10 +83,9 @@ def at_least(minimum: int) -> Callable[[str], int]:
     for the reason of THREAD_VARS: the command line is read before NumPy is imported."""
 
     def read(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = minimum - 1
+        digits = text.strip()
+        # ASCII digits only, as flags.positive_int: int() would take '1_0' and '٣' too
+        value = int(digits) if digits.isascii() and digits.isdigit() else minimum - 1
         if value < minimum:
             raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
         return value
@@ -102,7 +101,7 @@ def json_file(text: str) -> str:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", nargs="+", default=None, help="step sizes to run (pendulum hopper humanoid; default all)")
     p.add_argument("--repeats", type=at_least(1), default=5, help="timed repetitions per measurement, >= 1 (default 5)")

@@ -115,14 +115,16 @@ def exact_models() -> Iterator[None]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False)
     parser.add_argument("run", type=Path, help="run directory of sparse_mountain_car (only read)")
-    parser.add_argument("--episodes", type=positive_int, default=8, help="episodes to continue, >= 1 (default 8)")
+    parser.add_argument("--episodes", type=positive_int, default=8, action=Once,
+                        help="episodes to continue, >= 1 (default 8)")
     parser.add_argument("--set", nargs="*", action=Once, default=[], metavar="FIELD=VALUE",
                         help="Config changes, as examples/sweep.py's --set, e.g. unperturbed_fraction=1.0 B=100")
     parser.add_argument("--learned", action="store_true", help="keep the agent's learned models (plain DOVE)")
-    parser.add_argument("--out", type=directory, help="directory to save the continued agent's checkpoint.npz and "
-                                                  "metrics.jsonl in (the run's records and the new episodes')")
+    parser.add_argument("--out", type=directory, action=Once,
+                        help="directory to save the continued agent's checkpoint.npz and metrics.jsonl in (the run's "
+                             "records and the new episodes')")
     args = parser.parse_args(argv)
     if args.out is not None and args.out.resolve() == args.run.resolve():
         parser.error(f"--out {args.out}: expected another directory than the run's, which is only read")

@@ -24,4 +24,4 @@ if __name__ == "__main__":
         given = f"unknown task {sys.argv[1]!r}" if len(sys.argv) > 1 else "a task is needed"
         print(f"{usage}\nmujoco_tasks.py: error: {given}; expected one of {', '.join(MUJOCO_TASKS)}", file=sys.stderr)
         sys.exit(2)  # a usage error, as argparse's
-    main(TASKS[sys.argv[1]], sys.argv[2:])
+    main(TASKS[sys.argv[1]], sys.argv[2:], prog=f"mujoco_tasks.py {sys.argv[1]}")

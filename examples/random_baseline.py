@@ -20,7 +20,7 @@ import dataclasses
 import numpy as np
 
 from dove_ref.checks import EnvDataError, env_step_values
-from dove_ref.flags import Once, parse_optional_int, positive_int, seed_int
+from dove_ref.flags import Once, check_unique, parse_optional_int, positive_int, seed_int
 from dove_ref.tasks import TASKS, get_task
 
 POLICIES = ("random", "still", "hold")
@@ -71,17 +71,19 @@ def baseline_returns(task_name: str, episodes: int, seed: int, policy: str = "ra
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False)
     parser.add_argument("task", help=f"a task ({', '.join(TASKS)}) or a gymnasium env id with Box spaces")
-    parser.add_argument("--episodes", type=positive_int, default=100, help="episodes per seed, >= 1 (default 100)")
+    parser.add_argument("--episodes", type=positive_int, default=100, action=Once,
+                        help="episodes per seed, >= 1 (default 100)")
     parser.add_argument("--seeds", type=seed_int, nargs="+", action=Once, default=[0], help="seeds, >= 0 (default 0)")
-    parser.add_argument("--policy", choices=POLICIES, default="random",
+    parser.add_argument("--policy", choices=POLICIES, default="random", action=Once,
                         help="random: uniform actions (default); still: the action Box's centre at every step; "
                              "hold (hopper tasks): joint PD torques that hold the initial pose")
-    parser.add_argument("--N", type=parse_optional_int, default=None,
+    parser.add_argument("--N", type=parse_optional_int, default=None, action=Once,
                         help="steps per episode at most, >= 1, as a run's --N (default none: the env's time limit)")
     args = parser.parse_args(argv)
     try:
+        check_unique("seeds", args.seeds)
         check_policy(args.task, args.policy)
         task = get_task(args.task)
         task.check_env(dataclasses.replace(task.config, N=args.N))  # MuJoCo's envs need the mujoco extra

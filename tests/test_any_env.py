@@ -116,7 +116,8 @@ def test_the_any_env_script_runs_an_env_id_into_its_default_directory(tmp_path):
 @pytest.mark.parametrize("argv, code, message", [
     (["CartPole-v1"], 2, "error: CartPole-v1: action_space: DOVE needs a gymnasium.spaces.Box, got Discrete"),
     (["Nope-v0"], 2, "any_env.py: error: 'Nope-v0' is neither a task"),
-    ([], 2, "usage: python examples/any_env.py ENV_ID [flags]"),
+    ([], 2, "usage: python examples/any_env.py ENV_ID [flags]\nany_env.py: error: an env id is needed"),
+    (["Pendulum-v1", "--T", "x"], 2, "usage: any_env.py Pendulum-v1 [--variant V]"),  # a usage line to paste
 ])
 def test_the_any_env_script_refuses_an_env_it_cannot_run_before_writing_anything(argv, code, message, tmp_path):
     done = subprocess.run([sys.executable, str(ROOT / "examples" / "any_env.py"), *argv], capture_output=True,

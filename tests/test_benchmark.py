@@ -90,6 +90,7 @@ def test_help_describes_every_flag(capsys):
 @pytest.mark.parametrize(("flag", "value", "minimum"), [
     ("--threads", "-1", 1), ("--threads", "0", 1), ("--threads", "two", 1), ("--repeats", "0", 1),
     ("--rounds", "0", 1), ("--elementwise-threads", "0", 1), ("--warmup", "-1", 0), ("--warmup", "1.5", 0),
+    ("--repeats", "1_0", 1), ("--repeats", "\u0663", 1),  # int() reads both (10 and Arabic-Indic 3)
 ])
 def test_a_count_out_of_range_is_an_argparse_error_naming_the_flag(flag, value, minimum, capsys):
     """--threads -1 used to reach torch.set_num_threads(-1) after NumPy's timings, and --threads 0 gave NumPy

@@ -138,7 +138,8 @@ def test_a_continuation_that_diverges_stops_with_the_message(car_run, tmp_path, 
 
 
 @pytest.mark.parametrize("argv", [["--episodes", "0"], ["--set", "bogus=1"], ["--out", "RUN"], [],
-                                  ["--out", "RUN/checkpoint.npz/x"], ["--set", "B=3", "--set", "T=2"]])
+                                  ["--out", "RUN/checkpoint.npz/x"], ["--set", "B=3", "--set", "T=2"],
+                                  ["--episodes", "1", "--episodes", "2"], ["--epi", "1"]])
 def test_bad_arguments_are_usage_errors_before_anything_runs(car_run, tmp_path, argv, capsys):
     _, out = car_run
     before = (out / "checkpoint.npz").read_bytes()

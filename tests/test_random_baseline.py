@@ -21,6 +21,19 @@ def test_a_seed_that_is_not_an_integer_at_least_zero_is_an_argparse_error(value,
     assert seed_int("0") == 0 and seed_int(" 7") == 7 and positive_int("3") == 3
 
 
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--seeds", "1", "0", "1"], "--seeds: 1 given more than once; expected each once"),
+    (["--episodes", "1", "--episodes", "2"], "--episodes given twice"),
+    (["--policy", "still", "--policy", "random"], "--policy given twice"),
+    (["--epi", "1"], "unrecognized arguments: --epi 1"),
+])
+def test_a_flag_or_seed_given_twice_and_an_abbreviated_flag_are_argparse_errors(argv, message, capsys):
+    """argparse kept the last use of a flag and took --epi for --episodes; a seed given twice ran twice."""
+    with pytest.raises(SystemExit) as exit_:
+        load_example("random_baseline").main(["sparse_pendulum", *argv])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
 def test_the_last_tenth_mean_is_over_the_last_tenth_of_the_episodes(capsys):
     baseline = load_example("random_baseline")
     baseline.main(["sparse_pendulum", "--episodes", "20", "--seeds", "0"])
