@@ -47,7 +47,8 @@ rounds, on `torch_dove.py`'s networks, which `torch_oracle.py` uses too) and `be
 FLOPs are matmul FLOPs only (2 m k n per product), counted analytically for the products the step
 needs: forward products, and in the backward pass the weight and input gradients of the policy but
 only the input gradients of the models and of the terminal value (their weights are not trained by
-the step; this is also what autograd computes). Elementwise work is excluded from the count.
+the step; this is also what autograd computes). Left out: the squash penalty's policy pass on the B
+initial states (0.5-0.8% of the step's FLOPs), and all elementwise work.
 GFLOP/s = FLOPs / median time; frac_peak = GFLOP/s / peak GFLOP/s.
 
 Flags: `python examples/benchmark.py --help`.

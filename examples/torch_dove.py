@@ -2,7 +2,8 @@
 
 Shared by the two PyTorch twins of dove-ref: `torch_oracle.py` (the independent check of the oracle
 contract) and `benchmark_torch.py` (the benchmark's PyTorch step). Written from the README's "Use as an
-oracle" section, with none of dove_ref's mathematics. torch is no dependency of dove-ref.
+oracle" section, with none of dove_ref's mathematics. torch is no dependency of dove-ref. A module for those
+two scripts to import, not a script to run.
 """
 
 from __future__ import annotations
