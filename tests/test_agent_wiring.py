@@ -232,3 +232,31 @@ def test_collect_reports_its_progress_every_50_steps():
     calls = []
     agent.collect(env, on_progress=lambda *call: calls.append(call))
     assert calls == [("collect", 50, 100), ("collect", 100, 100)]
+
+
+# particle i is trained from stream i: another pairing is as random, but changes every seed's numbers
+def test_train_model_gives_particle_i_the_ith_member_stream(monkeypatch):
+    agent, _ = ready_agent()
+    given = []
+    real = agent_module.fit_model
+    monkeypatch.setattr(agent_module, "fit_model", lambda model, opt, memory, rngs, **kw:
+                        given.append(rngs) or real(model, opt, memory, rngs, **kw))
+    agent.train_model()
+    assert len(given[0]) == agent.config.M and all(a is b for a, b in zip(given[0], agent.member_rngs))
+
+
+# train_model hands fit_model the Config's model settings (the rollouts' batch_size, or beta1 for beta2, passed
+# every test but the 40 s test_learning)
+def test_train_model_fits_with_the_configs_model_settings(monkeypatch):
+    cfg = dataclasses.replace(TINY, batch_size=8, model_batch_size=16, model_steps=7, model_lr=2e-3,
+                              adam_beta1=0.8, adam_beta2=0.95, adam_eps=1e-7)
+    agent, _ = ready_agent(cfg)
+    given = []
+    real = agent_module.fit_model
+    monkeypatch.setattr(agent_module, "fit_model", lambda *args, **kw: given.append(kw) or real(*args, **kw))
+    agent.train_model()
+    kw = given[0]
+    assert (kw["steps"], kw["batch_size"], kw["lr"]) == (7, 16, 2e-3)
+    assert kw["adam"] == {"beta1": 0.8, "beta2": 0.95, "eps": 1e-7}
+    np.testing.assert_array_equal(kw["input_floor"], agent.input_floor)
+    np.testing.assert_array_equal(kw["target_floor"], agent.target_floor)

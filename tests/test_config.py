@@ -149,3 +149,9 @@ def test_boundary_values_are_accepted():
                   {"perturb_cap": 1e-9, "unperturbed_fraction": 1.0}):
         cfg = Config(**given)
         assert {k: getattr(cfg, k) for k in given} == given  # kept as given, not changed on the way in
+
+
+# Adam's betas are in [0, 1), as in torch; examples/probes.md ran the car with adam_beta1=0.0
+def test_adam_betas_of_zero_are_accepted():
+    cfg = Config(adam_beta1=0.0, adam_beta2=0.0)
+    assert cfg.adam_kwargs == {"beta1": 0.0, "beta2": 0.0, "eps": 1e-8}

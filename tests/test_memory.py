@@ -284,3 +284,15 @@ def test_minibatch_indices_draw_only_the_permutations_they_use():
     ensemble.minibatch_indices(rng, 10, 5, 4)  # 20 indices: exactly two epochs
     stream.permutation(10), stream.permutation(10)
     np.testing.assert_array_equal(rng.permutation(10), stream.permutation(10))
+
+
+# the docstring and the error message promise floors >= 0: a zero floor adds no spread
+def test_a_zero_floor_is_accepted_and_a_memory_at_rest_then_gives_its_own_state():
+    state = np.array([0.5, -1.0, 2.0])
+    memory = Memory.empty(3, 1).add(np.tile(state, (4, 1)), np.zeros((4, 1)), np.tile(state, (4, 1)), np.zeros(4))
+    s0 = initial_states(memory, np.random.default_rng(0), 6, 2.0, 0.0)  # std(D) = 0 and no floor: no spread
+    np.testing.assert_array_equal(s0, np.tile(state, (6, 1)))
+    varied = Memory.empty(1, 1).add(np.array([[0.0], [10.0]]), np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(2))
+    a = initial_states(varied, np.random.default_rng(1), 5, 0.1, np.zeros(1))  # the floor below std(D) = 5: unused
+    b = initial_states(varied, np.random.default_rng(1), 5, 0.1, np.full(1, 1e-3))
+    np.testing.assert_array_equal(a, b)
