@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dove_ref import Config
-from dove_ref.run_files import read_config, read_records
+from dove_ref.run_files import config_differences, read_config, read_records
 from dove_ref.runs import main, run
 from dove_ref.tasks import TASKS, get_task
 from tests.run_helpers import TINY, records, tiny_argv, tiny_task
@@ -204,3 +204,37 @@ def test_figure_1_draws_the_last_episodes_maps_by_number_not_by_name(tmp_path, m
         (int(maps["episode"]), title)) or path)
     plots.plot_run(tmp_path)
     assert len(drawn) == 3 and all(ep == 1000 and "after episode 1000\n" in title for ep, title in drawn)
+
+
+def _other_value(value: object) -> object:
+    """A valid value other than a field's `value` (Config checks it)."""
+    if value is None:
+        return 10
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, tuple):
+        return (*value, 4)
+    if isinstance(value, str):
+        return "relu" if value != "relu" else "tanh"
+    if isinstance(value, int):
+        return value + 1
+    return 0.5 if value in (0.0, 1.0, float("inf")) else value / 2
+
+
+def test_config_differences_names_every_field_but_k():
+    base = Config()
+    for field in dataclasses.fields(Config):
+        other = dataclasses.replace(base, **{field.name: _other_value(getattr(base, field.name))})
+        expected = [] if field.name == "K" else [
+            f"{field.name}: {getattr(base, field.name)!r} in the run, {getattr(other, field.name)!r} given"]
+        assert config_differences(base, other) == expected, field.name
+
+
+def test_overwrite_removes_every_map_of_the_earlier_run(tmp_path):
+    """An earlier run's maps/ep010.npz beside a new run's ep001 would be drawn as the new run's last (plot_run)."""
+    task = tiny_task()
+    run(task, dataclasses.replace(task.config, K=1), tmp_path, quiet=True)
+    for episode in (10, 123, 1000):  # as a longer earlier run left them
+        (tmp_path / "maps" / f"ep{episode:03d}.npz").write_bytes((tmp_path / "maps" / "ep001.npz").read_bytes())
+    main(task, [*tiny_argv(tmp_path), "--overwrite"])
+    assert sorted(p.name for p in (tmp_path / "maps").iterdir()) == ["ep000.npz", "ep001.npz"]

@@ -6,7 +6,7 @@ import dataclasses
 import pytest
 
 from dove_ref import Config
-from dove_ref.runs import VARIANTS, default_run_dir, main, outcome, variant_config
+from dove_ref.runs import VARIANTS, build_parser, config_from_args, default_run_dir, main, outcome, variant_config
 from dove_ref.tasks import TASKS
 from tests.run_helpers import TINY, records, tiny_argv, tiny_task, without_time
 
@@ -143,3 +143,22 @@ def test_a_task_without_a_goal_does_not_report_reward_finding(tmp_path, capsys):
     assert last.startswith("# final_return=") and "first_reward_episode" not in last and "goal_steps" not in last
     main(tiny_task(), [arg for arg in tiny_argv(tmp_path / "pendulum") if arg != "--quiet"])
     assert capsys.readouterr().out.splitlines()[-1].startswith("# first_reward_episode=None final_goal_steps=")
+
+
+def test_n_none_replaces_a_tasks_own_episode_length():
+    """`--N none` is the env's time limit, also for a task whose default N is a number."""
+    task = dataclasses.replace(TASKS["hopper"], config=Config(K=1, N=5, **TINY))
+    args = build_parser(task).parse_args(["--N", "none"])
+    assert config_from_args(task, args).N is None
+    assert config_from_args(task, build_parser(task).parse_args([])).N == 5
+
+
+@pytest.mark.parametrize("flags", [["--out", "elsewhere"], ["--variant", "dve", "--variant", "dove"],
+                                   ["--elementwise-threads", "1", "--elementwise-threads", "2"]])
+def test_a_run_scripts_flag_given_twice_is_refused(flags, tmp_path, monkeypatch, capsys):
+    """tiny_argv gives --out once already; argparse kept the last use."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as refused:
+        main(tiny_task(), [*tiny_argv(tmp_path / "run"), *flags])
+    assert refused.value.code == 2 and f"{flags[-2]} given twice" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

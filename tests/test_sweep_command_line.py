@@ -142,3 +142,21 @@ def test_sweep_plot_without_matplotlib_fails_before_any_worker_starts(tmp_path, 
         main(small(tmp_path, "--plot"))
     assert 'figures need matplotlib: pip install -e ".[plot]"' in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_parse_overrides_checks_the_values_against_the_config():
+    with pytest.raises(ValueError, match=r"Config\.gamma"):
+        parse_overrides(TASKS["sparse_pendulum"], ["gamma=2"])
+
+
+def test_a_sweep_of_an_env_id_defaults_to_one_directory_named_for_it(tmp_path, monkeypatch, capsys):
+    """runs/sweep-dove_envs-SparsePendulum-v0, not the env id's '/' as a subdirectory (a file there makes the
+    sweep name the directory it would make)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "sweep-dove_envs-SparsePendulum-v0").write_text("a file")
+    with pytest.raises(SystemExit) as refused:
+        main(["dove_envs/SparsePendulum-v0", "--variants", "dve", "--seeds", "0", "--episodes", "1",
+                    "--workers", "1", *SET])
+    assert refused.value.code == 2
+    assert "runs/sweep-dove_envs-SparsePendulum-v0: cannot make this directory" in capsys.readouterr().err

@@ -3,6 +3,7 @@ a sweep does with the run directories it finds: skips, continues, resumes, start
 
 import dataclasses
 import json
+import os
 import time
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from dove_ref.run_files import read_config, write_json
 from dove_ref.runs import run
 from dove_ref.sweep import main, plan, run_config, sweep
 from dove_ref.tasks import TASKS
+from dove_ref.workers import THREAD_VARS, run_local
 from tests.run_helpers import SET, TINY, records, without_time
 
 
@@ -204,3 +206,14 @@ def test_a_sweep_refuses_an_out_that_holds_a_run_and_a_run_refuses_a_sweeps_dire
     assert isinstance(json.loads((sweep_dir / "summary.json").read_text()), list)
     (sweep_dir / "summary.json").write_text("[{")  # damaged, neither a run's nor a sweep's: written over
     assert plan("sparse_pendulum", ["dve"], [0], sweep_dir, overrides)[0][3] == "skip"
+
+
+def test_a_local_sweep_gives_its_workers_one_blas_thread_unless_the_environment_sets_it(tmp_path, monkeypatch):
+    """The workers inherit the sweep's environment; a run that fails at once (no such task) still spawned one."""
+    for name in THREAD_VARS:
+        monkeypatch.setenv(name, "placeholder")  # so that the test's end restores the environment as it was
+        monkeypatch.delenv(name)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")
+    with pytest.raises(ValueError, match="no_such_task"):
+        list(run_local([("no_such_task", "dve", 0, {}, str(tmp_path / "run"))], 1))
+    assert [os.environ.get(name) for name in THREAD_VARS] == ["1", "1", "3"]
