@@ -60,12 +60,10 @@ def _sub(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
     return {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
 
 
-def _with_slow_copy(state: dict[str, np.ndarray], fresh: dict[str, np.ndarray], config: Config) -> dict:
+def _with_slow_copy(state: dict[str, np.ndarray], fresh: dict[str, np.ndarray], config: Config, episode: int) -> dict:
     """`fresh` and, where the saved agent has V's slow copy, its arrays as V's (value_target/W0, ...): `improve`
     makes it for value_target_tau < 1, so every such checkpoint past episode 0 holds it, and none with tau = 1."""
-    episode = np.asarray(state.get("episode", 0))  # its own shape and dtype are _check_state's to name
-    past_first = episode.shape == () and episode.dtype.kind == "i" and episode > 0
-    if config.value_target_tau == 1.0 or not (past_first or any(k.startswith("value_target/") for k in state)):
+    if config.value_target_tau == 1.0 or not (episode > 0 or any(k.startswith("value_target/") for k in state)):
         return fresh
     return {**fresh, **{f"value_target/{k[len('value/'):]}": v for k, v in fresh.items() if k.startswith("value/")}}
 
@@ -95,6 +93,26 @@ def _check_state(state: dict[str, np.ndarray], fresh: dict[str, np.ndarray]) -> 
         raise ValueError(f"checkpoint: memory's arrays differ in rows ({rows}); expected one transition per row")
 
 
+def _counter(state: dict[str, np.ndarray], key: str) -> int:
+    """A checkpoint's count (`episode`, `checkpoint_version`), refused unless a 0-d integer >= 0."""
+    if key not in state:
+        raise ValueError(f"checkpoint: no array {key!r}; expected every array that agent_state writes")
+    value = state[key]
+    if value.shape != () or value.dtype.kind not in "iu" or value < 0:
+        raise ValueError(f"checkpoint: {key!r} is {value.dtype} {value.shape} {value.tolist()!r:.60}; "
+                         "expected a 0-d integer >= 0")
+    return int(value)
+
+
+def _restore_rng(rng: np.random.Generator, saved: np.ndarray, key: str) -> None:
+    try:
+        state = json.loads(str(saved))
+        rng.bit_generator.state = state
+    except (TypeError, ValueError, KeyError) as err:  # not JSON, not a dict, or not this bit generator's state
+        raise ValueError(f"checkpoint: {key!r} is not a {type(rng.bit_generator).__name__} state "
+                         f"({type(err).__name__}: {err}); expected the JSON that agent_state writes") from err
+
+
 def restore_agent(
     state: dict[str, np.ndarray], observation_space: object, action_space: object,
     project_states: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -104,12 +122,13 @@ def restore_agent(
     ValueError if `state` is not such a state for these spaces: another version, a missing or extra array, or
     one of another shape or dtype or with NaN/inf. `project_states` is not saved (a function): pass the one the
     agent was built with."""
-    version = int(state["checkpoint_version"]) if "checkpoint_version" in state else None
+    version = _counter(state, "checkpoint_version") if "checkpoint_version" in state else None
     if version != CHECKPOINT_VERSION:
         raise ValueError(f"checkpoint: expected version {CHECKPOINT_VERSION}, got {version}")
     config = Config.from_dict(json.loads(str(state["config"])))
     agent = DOVE(observation_space, action_space, config, project_states=project_states)
-    _check_state(state, _with_slow_copy(state, agent_state(agent), config))
+    episode = _counter(state, "episode")
+    _check_state(state, _with_slow_copy(state, agent_state(agent), config, episode))
     agent.policy, agent.value, agent.model = (_sub(state, f"{net}/") for net in ("policy", "value", "model"))
     agent.value_target = _sub(state, "value_target/") or None
     for net in ("policy", "value", "model"):
@@ -117,8 +136,8 @@ def restore_agent(
         setattr(agent, f"{net}_opt", opt)
     agent.memory = Memory(**_sub(state, "memory/"))
     for name, rng in _rngs(agent).items():
-        rng.bit_generator.state = json.loads(str(state[f"rng/{name}"]))
-    agent.episode = int(state["episode"])
+        _restore_rng(rng, state[f"rng/{name}"], f"rng/{name}")
+    agent.episode = episode
     return agent
 
 
@@ -163,7 +182,7 @@ def checkpoint_header(path: str | Path) -> tuple[str | None, Config, int]:
     state = _read(path)
     try:
         task = str(state["task"]) if "task" in state else None
-        return task, Config.from_dict(json.loads(str(state["config"]))), int(state["episode"])
+        return task, Config.from_dict(json.loads(str(state["config"]))), _counter(state, "episode")
     except (KeyError, ValueError) as err:  # no such member; not JSON, or not a Config
         raise CheckpointError(f"{path}: cannot be read as a checkpoint ({type(err).__name__}: {err}); "
                               "expected a checkpoint.npz that save_checkpoint wrote") from err

@@ -8,18 +8,24 @@ scripts' `--FIELD VALUE` and a sweep's `--set FIELD=VALUE`.
     numbers      by the field's type (int or float; inf where the field allows it)
 
 Every reader raises argparse.ArgumentTypeError with what was wrong and what was expected, so that
-argparse prints that message instead of the reader's name.
+argparse prints that message instead of the reader's name. `named_task` reads the first argument of the
+scripts that take a task or env id before their flags (any_env.py, mujoco_tasks.py).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from dove_ref.config import Config, field_docs
 from dove_ref.mlp import ACTIVATIONS
+
+if TYPE_CHECKING:
+    from dove_ref.tasks import Task
 
 _DEFAULTS = Config()  # the type of a field's value, whatever a task's default is
 
@@ -190,3 +196,22 @@ def parse_field(name: str, text: str) -> object:
     if name.endswith("_activation") and value not in ACTIVATIONS:
         raise ValueError(f"--set {name}={text}: expected one of {sorted(ACTIVATIONS)}")
     return value
+
+
+def named_task(argv: list[str], script: str, what: str, find: Callable[[str], Task], doc: str, missing: str,
+               usage: str | None = None) -> tuple[Task, list[str], str]:
+    """(task, the flags after it, the prog of its usage line) for `python examples/SCRIPT WHAT [flags]`
+    (any_env.py, mujoco_tasks.py): `find` gives the Task that argv[0] names, or a ValueError saying why not;
+    that, or no argv[0] (`missing` says what is needed), is a usage error on stderr. -h alone prints `doc`."""
+    usage = usage or f"usage: python examples/{script} {what} [flags]"
+    if argv[:1] in (["-h"], ["--help"]):
+        print(f"{usage}\n\n{doc}flags: python examples/{script} {what} --help")
+        raise SystemExit(0)
+    try:
+        if not argv:
+            raise ValueError(missing)
+        task = find(argv[0])
+    except ValueError as err:
+        print(f"{usage}\n{script}: error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None  # a usage error, as argparse's
+    return task, argv[1:], f"{script} {argv[0]}"

@@ -214,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 case, expected = load_reference(path)
                 try:
                     actual = oracle.evaluate(case)
-                except ValueError as err:  # an invalid case: say which file holds it
+                except ValueError as err:  # load_reference checked the case; a training function's own check
                     raise ValueError(f"{path}: {err}") from err
             except (OSError, ValueError) as err:
                 print(f"error: {err}", file=sys.stderr)

@@ -24,7 +24,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from dove_ref.agent import record_keys
-from dove_ref.checkpoint import checkpoint_header
+from dove_ref.checkpoint import checkpoint_header, load_checkpoint
 from dove_ref.checks import EnvDataError
 from dove_ref.config import Config
 from dove_ref.flags import Once, check_unique, directory, parse_field, positive_int, seed_int
@@ -73,6 +73,20 @@ def _status(task_name: str, cfg: Config, directory: Path) -> str:
     if summary.get("stopped") or (summary.get("finished") and saved.K == cfg.K):
         return "skip"  # a stopped run would stop again, bit for bit
     return "resume" if checkpoint.exists() else "run"
+
+
+def check_checkpoints(task: Task, jobs: list[tuple[str, int, Path, str]]) -> None:
+    """CheckpointError (a ValueError) naming the first run to resume whose checkpoint the agent cannot restore:
+    `plan` read the checkpoints' headers, this their arrays, so that a bad one stops the sweep before any worker."""
+    resumes = [directory / "checkpoint.npz" for _, _, directory, status in jobs if status == "resume"]
+    if not resumes:
+        return
+    env = task.make_env()
+    try:
+        for path in resumes:
+            load_checkpoint(path, env.observation_space, env.action_space, task.project_states)
+    finally:
+        env.close()
 
 
 def plan(task_name: str, variants: list[str], seeds: list[int], out: Path,
@@ -225,6 +239,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         jobs = plan(args.task, args.variants, args.seeds, out, overrides)
         check_metrics(args.task, args.metric)
         task.check_env(run_config(args.task, args.variants[0], args.seeds[0], overrides))
+        check_checkpoints(task, jobs)
         if args.ray is not None:
             require_ray()
         if args.plot:

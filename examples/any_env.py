@@ -15,20 +15,11 @@ true "in_goal", if the env gives one (else 0).
 
 import sys
 
+from dove_ref.flags import named_task
 from dove_ref.runs import main
 from dove_ref.tasks import get_task
 
-USAGE = "usage: python examples/any_env.py ENV_ID [flags]"
-
 if __name__ == "__main__":
-    if sys.argv[1:2] in (["-h"], ["--help"]):
-        print(f"{USAGE}\n\n{__doc__}flags: python examples/any_env.py ENV_ID --help")
-        sys.exit(0)
-    try:
-        if len(sys.argv) < 2:
-            raise ValueError("an env id is needed (--help says more)")
-        task = get_task(sys.argv[1])
-    except ValueError as err:
-        print(f"{USAGE}\nany_env.py: error: {err}", file=sys.stderr)
-        sys.exit(2)  # a usage error, as argparse's
-    main(task, sys.argv[2:], prog=f"any_env.py {sys.argv[1]}")
+    task, argv, prog = named_task(sys.argv[1:], "any_env.py", "ENV_ID", get_task, __doc__,
+                                  missing="an env id is needed (--help says more)")
+    main(task, argv, prog=prog)

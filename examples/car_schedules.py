@@ -155,7 +155,7 @@ def policy_returns(agent: DOVE, states: np.ndarray, tol: float = 1e-3) -> np.nda
     return ret
 
 
-def value_check(agent: DOVE, max_push: int = 60, every: int = 2) -> dict[str, float]:
+def value_check(agent: DOVE, max_push: int = 60, every: int = 2) -> dict[str, float | int]:
     """V against the policy's real return at the states the schedules (k, j = 0, every, ..., max_push)
     reach in T steps (module docstring)."""
     gamma, T = agent.config.gamma, agent.config.T

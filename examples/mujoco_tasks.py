@@ -10,18 +10,21 @@ first on sys.path, and a file of that name would shadow the mujoco package that 
 
 import sys
 
+from dove_ref.flags import named_task
 from dove_ref.runs import main
-from dove_ref.tasks import TASKS
+from dove_ref.tasks import TASKS, Task
 
 MUJOCO_TASKS = [name for name, task in TASKS.items() if not task.env_id.startswith("dove_envs/")]  # gymnasium's
 
+
+def mujoco_task(name: str) -> Task:
+    if name not in MUJOCO_TASKS:
+        raise ValueError(f"unknown task {name!r}; expected one of {', '.join(MUJOCO_TASKS)}")
+    return TASKS[name]
+
+
 if __name__ == "__main__":
-    usage = f"usage: python examples/mujoco_tasks.py {{{','.join(MUJOCO_TASKS)}}} [flags]"
-    if sys.argv[1:2] in (["-h"], ["--help"]):
-        print(f"{usage}\n\n{__doc__}flags: python examples/mujoco_tasks.py TASK --help")
-        sys.exit(0)
-    if len(sys.argv) < 2 or sys.argv[1] not in MUJOCO_TASKS:
-        given = f"unknown task {sys.argv[1]!r}" if len(sys.argv) > 1 else "a task is needed"
-        print(f"{usage}\nmujoco_tasks.py: error: {given}; expected one of {', '.join(MUJOCO_TASKS)}", file=sys.stderr)
-        sys.exit(2)  # a usage error, as argparse's
-    main(TASKS[sys.argv[1]], sys.argv[2:], prog=f"mujoco_tasks.py {sys.argv[1]}")
+    task, argv, prog = named_task(sys.argv[1:], "mujoco_tasks.py", "TASK", mujoco_task, __doc__,
+                                  missing=f"a task is needed; expected one of {', '.join(MUJOCO_TASKS)}",
+                                  usage=f"usage: python examples/mujoco_tasks.py {{{','.join(MUJOCO_TASKS)}}} [flags]")
+    main(task, argv, prog=prog)

@@ -126,7 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             # as `python -m dove_ref.oracle check` reads it: no expected outputs, or an invalid case, is refused
             checks.append((path.stem, f"{path}, its stored outputs", *oracle_files.load_reference(path)))
         except ValueError as err:  # a usage error, before torch runs a case
-            parser.error(f"{path}: cannot be read as a golden file ({str(err).removeprefix(f'{path}: ')})")
+            parser.error(f"{path} is not a golden file to check against ({str(err).removeprefix(f'{path}: ')})")
     table: dict[str, dict[str, float]] = {}
     failures = []
     for name, what, case, expected in checks:

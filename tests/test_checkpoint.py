@@ -85,13 +85,19 @@ def test_a_checkpoint_the_agent_cannot_restore_is_a_usage_error_before_the_run(t
     for state_now, message in (
             ({k: v for k, v in state.items() if k != "policy/W0"}, "no array 'policy/W0'"),
             ({**state, "policy/W0": np.full_like(w0, np.nan)}, "'policy/W0' holds NaN or inf"),
-            ({**state, "policy/W9": w0}, "unexpected arrays ['policy/W9']")):
+            ({**state, "policy/W9": w0}, "unexpected arrays ['policy/W9']"),
+            # these four were TypeErrors (int() of a (2,) array, a bit generator state that is not a dict), and
+            # a negative episode counter was taken
+            ({**state, "episode": np.array([1, 1])}, "'episode' is int64 (2,) [1, 1]; expected a 0-d integer >= 0"),
+            ({**state, "episode": np.array(-1)}, "'episode' is int64 () -1; expected a 0-d integer >= 0"),
+            ({**state, "checkpoint_version": np.array([1, 1])}, "'checkpoint_version' is int64 (2,) [1, 1]"),
+            ({**state, "rng/start": np.array("[1, 2]")}, "'rng/start' is not a PCG64 state (TypeError")):
         save_npz(path, state_now)
         with pytest.raises(SystemExit) as exit_info:
             main(task, [*tiny_argv(tmp_path, episodes=2), "--resume"])
         assert exit_info.value.code == 2
         err = capsys.readouterr().err
-        assert f"error: {path}: checkpoint: {message}" in err and "Traceback" not in err, err
+        assert f"error: {path}: " in err and f"checkpoint: {message}" in err and "Traceback" not in err, err
         assert len(records(tmp_path)) == 1  # the run did not start
 
 

@@ -93,7 +93,7 @@ def test_torch_oracle_takes_help_and_refuses_an_unreadable_file(tmp_path, capsys
         with pytest.raises(SystemExit) as refused:
             script.main([str(path)])
         assert refused.value.code == 2
-        assert f"{path}: cannot be read as a golden file ({why}" in capsys.readouterr().err
+        assert f"{path} is not a golden file to check against ({why}" in capsys.readouterr().err
 
 
 def test_golden_into_a_path_through_a_file_is_a_usage_error(tmp_path, capsys):

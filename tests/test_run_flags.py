@@ -162,3 +162,24 @@ def test_a_run_scripts_flag_given_twice_is_refused(flags, tmp_path, monkeypatch,
         main(tiny_task(), [*tiny_argv(tmp_path / "run"), *flags])
     assert refused.value.code == 2 and f"{flags[-2]} given twice" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_named_task_reads_the_first_argument_as_the_task_and_refuses_a_missing_or_unknown_one(capsys):
+    """any_env.py's and mujoco_tasks.py's command line: one implementation (flags.named_task)."""
+    from dove_ref.flags import named_task
+    from dove_ref.tasks import get_task
+
+    args = ("any_env.py", "ENV_ID", get_task, "DOC\n")
+    assert named_task(["hopper", "--T", "3"], *args, missing="need one") == (TASKS["hopper"], ["--T", "3"],
+                                                                             "any_env.py hopper")
+    for argv, message in (([], "any_env.py: error: need one"),
+                          (["Nope-v0"], "any_env.py: error: 'Nope-v0' is neither a task")):
+        with pytest.raises(SystemExit) as refused:
+            named_task(argv, *args, missing="need one")
+        err = capsys.readouterr().err
+        assert refused.value.code == 2 and err.startswith("usage: python examples/any_env.py ENV_ID [flags]\n")
+        assert message in err
+    with pytest.raises(SystemExit) as helped:
+        named_task(["-h"], *args, missing="need one", usage="usage: U")
+    assert helped.value.code == 0
+    assert capsys.readouterr().out == "usage: U\n\nDOC\nflags: python examples/any_env.py ENV_ID --help\n"

@@ -160,3 +160,18 @@ def test_a_sweep_of_an_env_id_defaults_to_one_directory_named_for_it(tmp_path, m
                     "--workers", "1", *SET])
     assert refused.value.code == 2
     assert "runs/sweep-dove_envs-SparsePendulum-v0: cannot make this directory" in capsys.readouterr().err
+
+
+def test_a_sweep_refuses_a_checkpoint_it_cannot_restore_before_any_worker_starts(tmp_path, monkeypatch, capsys):
+    """A run to resume whose header reads but whose arrays are not the agent's: it was a worker's traceback."""
+    from dove_ref import sweep as sweep_module
+    from dove_ref.oracle_files import load_npz, save_npz
+
+    main(small(tmp_path))
+    path = tmp_path / "dve-seed0" / "checkpoint.npz"
+    save_npz(path, {k: v for k, v in load_npz(path).items() if k != "policy/W0"})
+    monkeypatch.setattr(sweep_module, "run_jobs", lambda *args: pytest.fail("a worker started"))
+    with pytest.raises(SystemExit) as refused:
+        main(small(tmp_path, "--episodes", "2"))
+    assert refused.value.code == 2
+    assert f"{path}: checkpoint: no array 'policy/W0'" in capsys.readouterr().err

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from dove_envs import hopper, sparse_mountain_car, sparse_pendulum
+from dove_envs import sparse_mountain_car, sparse_pendulum
 
 from dove_ref import Config
 from dove_ref.tasks import TASKS
@@ -37,7 +37,8 @@ def test_each_tasks_env_and_its_projection_of_initial_conditions():
         "sparse_pendulum": ("dove_envs/SparsePendulum-v0", (), True),
         "sparse_mountain_car": ("dove_envs/SparseMountainCar-v0", (), True),
         "hopper": ("dove_envs/Hopper-v0", (), False),
-        "hopper_mbbl": ("dove_envs/Hopper-v0", tuple(hopper.MBBL_REWARD.items()), False),
+        "hopper_mbbl": ("dove_envs/Hopper-v0", (("healthy_reward", 0.0), ("alive_bonus", 1.0),
+                                                ("height_cost_weight", 3.0), ("ctrl_cost_weight", 0.1)), False),
         "reacher_mujoco": ("Reacher-v5", (), False),
         "hopper_mujoco": ("Hopper-v5", (("terminate_when_unhealthy", False),), False),
         "half_cheetah_mujoco": ("HalfCheetah-v5", (), False),
