@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from dove_ref import blocks
+from dove_ref.config import Config
 from dove_ref.workers import THREAD_VARS
 from tests.builders import EXAMPLES, load_example
 
@@ -240,3 +241,95 @@ def test_pytorch_gets_numpys_thread_count_from_the_environment_without_threadpoo
     assert report.blas_threads({"blas": None}) == 1
     blas = [{"internal_api": "openblas", "num_threads": 2}]  # threadpoolctl's count, where it is installed
     assert report.blas_threads({"blas": blas}) == 2
+
+
+def test_peak_flops_and_frac_peak_are_the_docstrings(tmp_path):
+    """peak: 2 n^3 FLOPs of an n x n product (n = 256 with --smoke); frac_peak = GFLOP/s / peak GFLOP/s."""
+    data = run_smoke(tmp_path, "--no-torch", "--parts", "peak", "step")
+    peak, (step,) = data["peak"], data["step"]
+    assert peak["size"] == "256x256" and peak["flops"] == 2 * 256**3
+    assert peak["gflops"] == pytest.approx(peak["flops"] / peak["median_s"] / 1e9)
+    assert step["frac_peak"] == pytest.approx(step["gflops"] / peak["gflops"])
+
+
+def test_model_part_trains_d_over_256_steps_and_counts_their_flops(tmp_path):
+    data = run_smoke(tmp_path, "--no-torch", "--parts", "step", "model")
+    (obj,) = data["model"]  # --smoke: D = 512
+    assert (obj["transitions"], obj["steps"], obj["batch"]) == (512, 2, 256)
+    assert obj["flops"] == load_work().model_flops(3, 1, Config(), 2, 256)
+
+
+def test_env_part_gives_steps_per_second(tmp_path):
+    data = run_smoke(tmp_path, "--no-torch", "--parts", "step", "env")
+    for obj in data["env"]:
+        assert obj["steps"] == 50  # --smoke
+        assert obj["steps_per_s"] == pytest.approx(obj["steps"] / obj["median_s"])
+
+
+def test_ufuncs_alone_are_timed_in_torch_too():
+    pytest.importorskip("torch")
+    bench = load_benchmark()
+    results = bench.main(bench.parse_args(["--smoke", "--repeats", "1", "--warmup", "0", "--parts", "ufuncs"]))
+    assert set(results["ufuncs"]["torch"]) == {"tanh_ns", "exp_ns"}
+    assert min(results["ufuncs"]["torch"].values()) > 0
+
+
+def test_keep_memory_is_recorded_as_the_flag_says():
+    import platform
+
+    bench = load_benchmark()
+    flags = ["--smoke", "--repeats", "1", "--warmup", "0", "--no-torch", "--parts", "ufuncs"]
+    glibc = platform.libc_ver()[0] == "glibc"
+    assert bench.main(bench.parse_args(flags))["machine"]["keep_memory"] is glibc
+    assert bench.main(bench.parse_args([*flags, "--no-keep-memory"]))["machine"]["keep_memory"] is False
+
+
+def test_blas_threads_skips_a_library_without_a_thread_count_and_a_zero_variable(monkeypatch):
+    report = load_example("benchmark_report")
+    for var in THREAD_VARS:
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    # machine_info without threadpoolctl: NumPy's build names the library, with no thread count
+    assert report.blas_threads({"blas": [{"internal_api": "openblas", "num_threads": None}]}) == 3
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "0")  # no thread count: torch.set_num_threads(0) would fail
+    assert report.blas_threads({"blas": None}) == 3
+
+
+def test_the_report_formats_milliseconds_ratios_and_ufunc_times(capsys):
+    report = load_example("benchmark_report")
+    assert report.ms(0.0123) == "12.3"
+    assert report.ratio({"ratio_numpy_torch": 1.5, "round_ratios": [1.5]}) == "1.50"  # one round: no range
+    assert report.ratio({"ratio_numpy_torch": 1.5, "round_ratios": [1.4, 1.6]}) == "1.50 (rounds 1.40-1.60)"
+    ns = {"tanh_ns": 1.5, "exp_ns": 0.5}
+    assert report.ufunc_ms({"tanh_elements": 1_000_000, "exp_elements": 2_000_000}, ns) == pytest.approx(2.5)
+    report.markdown("T", ["a", "b"], [["1", "2"]])
+    assert capsys.readouterr().out == "\nT\n| a | b |\n| --- | --- |\n| 1 | 2 |\n"
+
+
+def test_flop_counts_of_the_step_and_of_model_training_by_hand():
+    """benchmark.py's docstring: forward products; backward the policy's weight and input gradients, only the
+    input gradients of the models and V(s_T); the value step's V on B rows with weight gradients (no input
+    gradient of its first layer)."""
+    work = load_work()
+    assert work.matmul_flops((3, 5, 2), rows=7, first_dx=False) == {
+        "forward": 2 * 7 * (15 + 10), "backward": 2 * 7 * 10 + 2 * 7 * (15 + 10)}
+    n, m, H, M, B, T = 3, 1, 8, 3, 16, 3  # SMOKE_STEP_SIZES["tiny"]
+    R = M * B
+    pol = 2 * R * (n * H + H * H + H * m)
+    mod = 2 * R * ((n + m) * H + H * H + H * (n + 1))
+    val = 2 * R * (n * H + H * H + H)
+    rollout = T * (pol + mod) + val
+    v = 2 * B * (n * H + H * H + H)
+    total = rollout + T * (2 * pol + mod) + val + rollout + v + (v - 2 * B * n * H) + v
+    assert work.step_flops(n, m, H, M, B, T) == total == 257280
+    cfg = Config()  # M = 5, 128 x 128
+    layers = 2 * cfg.M * 256 * np.array([(n + m) * 128, 128 * 128, 128 * (n + 1)])
+    assert work.model_flops(n, m, cfg, 2, 256) == 2 * (layers.sum() + layers.sum() - layers[0] + layers.sum())
+
+
+def test_ufunc_ns_is_per_element_of_every_call(monkeypatch):
+    work = load_work()
+    calls = work.UFUNC_CALLS * work.BLOCK_ELEMENTS
+    monkeypatch.setattr(work, "timed", lambda fn, repeats, warmup: {"median_s": 2.0 * calls * 1e-9})
+    x = work.ufunc_block()
+    assert work.ufunc_ns(np.tanh, np.exp, x, np.empty_like(x), 1, 0) == pytest.approx({"tanh_ns": 2.0, "exp_ns": 2.0})

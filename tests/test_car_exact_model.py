@@ -158,3 +158,35 @@ def test_set_refuses_k_and_the_seed_naming_what_sets_them_here(car_run, item, se
         exact().main([str(out), "--set", item])
     assert stop.value.code == 2
     assert f"--set {item}: {item.split('=')[0]} is set by {sets_it}, not --set" in capsys.readouterr().err
+
+
+def test_the_exact_step_vjp_is_zero_through_the_right_walls_clip():
+    """Past x = 0.6 the position is clipped: ds' reaches x only through the velocity, not through x' = x + v'."""
+    step, back = exact().exact_step, exact().exact_step_input_backward
+    s = np.array([[[0.59, 0.05]]])
+    s_next, _, cache = step(None, s, np.array([[[1.0]]]))
+    assert s_next[0, 0, 0] == car.MAX_POSITION
+    ds, da = back(None, cache, np.ones((1, 1, 2)), np.zeros((1, 1)))
+    assert ds[0, 0, 1] == 1.0
+    assert ds[0, 0, 0] == pytest.approx(3 * car.HILL * np.sin(3 * 0.59), rel=1e-12)
+    assert da[0, 0, 0] == pytest.approx(car.POWER, rel=1e-12)
+
+
+def test_an_out_directory_holding_only_metrics_is_refused_and_left_alone(car_run, tmp_path, capsys):
+    _, out = car_run
+    target = tmp_path / "c"
+    target.mkdir()
+    (target / "metrics.jsonl").write_text("earlier\n")
+    with pytest.raises(SystemExit) as stop:
+        exact().main([str(out), "--episodes", "1", "--out", str(target)])
+    assert stop.value.code == 2
+    assert f"--out {target} already holds metrics.jsonl; expected a directory without them" in capsys.readouterr().err
+    assert (target / "metrics.jsonl").read_text() == "earlier\n" and not (target / "checkpoint.npz").exists()
+
+
+def test_out_as_the_run_directory_says_the_run_is_only_read(car_run, capsys):
+    _, out = car_run
+    with pytest.raises(SystemExit) as stop:
+        exact().main([str(out), "--out", str(out)])
+    assert stop.value.code == 2
+    assert f"--out {out}: expected another directory than the run's, which is only read" in capsys.readouterr().err

@@ -140,3 +140,20 @@ def test_hopper_example_picks_the_reward_by_flag(tmp_path):
     usage = subprocess.run([sys.executable, str(ROOT / "examples" / "hopper.py"), "--help"], capture_output=True,
                            text=True, timeout=60, check=True).stdout
     assert usage.startswith("usage: hopper.py ") and "\n  --reward {mbbl,v5}    Hopper-v5's reward" in usage
+
+
+def test_the_sweep_example_runs_the_sweeps_command_line():
+    done = subprocess.run([sys.executable, str(ROOT / "examples" / "sweep.py"), "--help"], capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.startswith("usage: sweep.py ") and "--variants" in done.stdout
+
+
+def test_the_mujoco_example_refuses_a_task_of_dove_envs():
+    from dove_ref.tasks import TASKS
+    from tests.builders import load_example
+
+    mujoco = load_example("mujoco_tasks")
+    assert mujoco.mujoco_task("reacher_mujoco") is TASKS["reacher_mujoco"]
+    for name in ("sparse_pendulum", "hopper"):  # tasks, but not MuJoCo's
+        with pytest.raises(ValueError, match=f"unknown task '{name}'; expected one of reacher_mujoco, "):
+            mujoco.mujoco_task(name)

@@ -123,3 +123,9 @@ def test_the_policy_map_is_the_first_action_dimension():
     actions = agent.act(obs)
     assert not np.array_equal(actions[:, 0], actions[:, 1])
     np.testing.assert_array_equal(state_maps(agent, obs)["action"], actions[:, 0])
+
+
+def test_the_plane_maps_hold_the_planes_axis_labels(agent):
+    maps = plane_maps(agent, PLANE, size=3)
+    assert (str(maps["x_label"]), str(maps["y_label"])) == (PLANE.x_label, PLANE.y_label)
+    assert PLANE.x_label != PLANE.y_label

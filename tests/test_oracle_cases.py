@@ -249,3 +249,26 @@ def test_check_case_rejects_other_dtypes_once(key, convert, message):
     assert _problems(case) == [f"  {message}"]
     with pytest.raises(ValueError, match="invalid oracle case"):
         oracle.evaluate(case)
+
+
+def test_check_case_names_an_empty_s0():
+    case = small_case(0)
+    assert _problems({**case, "s0": case["s0"][:0]}) == ["  s0: expected shape (B, n) with B >= 1, got (0, 3)"]
+
+
+def test_check_case_names_an_adam_v_of_another_shape_than_its_parameter():
+    case = small_case(0)
+    assert _problems({**case, "adam/v/W0": np.zeros((2, 2))}) == [
+        "  adam/v/W0: expected shape (3, 5) (of adam/param/W0), got (2, 2)"]
+
+
+def test_check_case_refuses_a_float_key_outside_the_contract_unless_float64():
+    case = small_case(0)
+    assert _problems({**case, "extra": np.zeros(2, dtype=np.float32)}) == ["  extra: expected float64, got float32"]
+    assert _problems({**case, "extra": np.zeros(2), "note": np.array("x")}) == []  # ignored otherwise
+
+
+def test_check_case_names_a_layer_whose_input_is_not_the_previous_layers_output():
+    case = small_case(0)  # policy W0 (3, 5), W1 (5, 2)
+    assert _problems({**case, "policy/W1": np.zeros((4, 2))}) == [
+        "  policy/W1: input size 4 != output size of policy/W0"]

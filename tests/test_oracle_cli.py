@@ -258,3 +258,27 @@ def test_cli_export_rejects_sizes_below_one(tmp_path, capsys, option):
         oracle.main(["export", "--seed", "0", "--out", str(tmp_path / "c.npz"), *option])
     assert info.value.code == 2 and f"argument {option[0]}" in capsys.readouterr().err
     assert not (tmp_path / "c.npz").exists()
+
+
+def test_load_npz_reads_an_empty_npz_and_names_what_a_non_npz_file_is(tmp_path):
+    empty = tmp_path / "empty.npz"
+    np.savez(empty)  # an archive of no arrays: an implementation that wrote nothing
+    assert oracle.load_npz(empty) == {}
+    npy = tmp_path / "a.npz"
+    with open(npy, "wb") as f:
+        np.save(f, np.zeros(3))
+    with pytest.raises(ValueError, match=re.escape(f"{npy}: not an .npz file (a .npy file)")):
+        oracle.load_npz(npy)
+    (tmp_path / "nothing.npz").write_bytes(b"")
+    with pytest.raises(ValueError, match=re.escape("not an .npz file (it is empty)")):
+        oracle.load_npz(tmp_path / "nothing.npz")
+
+
+def test_cli_verify_exits_2_if_any_file_is_unreadable_even_when_a_later_one_fails(tmp_path, capsys):
+    bad, failing, case = tmp_path / "bad.npz", tmp_path / "failing.npz", small_case(0)
+    bad.write_bytes(b"eta,mu\n1,2\n")
+    oracle.export(failing, case, expected={k: v * (1 + 1e-6) for k, v in oracle.evaluate(case).items()})
+    assert oracle.main(["verify", str(bad), str(failing)]) == 2
+    assert oracle.main(["verify", str(failing), str(bad)]) == 2
+    out = capsys.readouterr().out
+    assert out.count(f"FAIL: {failing}") == 2

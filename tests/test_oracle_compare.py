@@ -118,3 +118,14 @@ def test_compare_requires_float64_and_the_doc_says_to_cast():
     assert "casts its outputs to float64 before `compare`" in doc
     assert "oracle.compare(expected, {k: np.asarray(v, dtype=np.float64) for k, v in ours.items()})" in doc
     assert "# float32 or JAX without x64: cast to float64 first" in doc
+
+
+def test_a_key_of_all_zeros_that_differs_has_an_infinite_relative_error_and_comes_first():
+    expected = {"zero": np.zeros(2), "half": np.array([1.0, 2.0])}
+    actual = {"zero": np.array([0.0, 1e-3]), "half": np.array([1.0, 3.0])}
+    rows = oracle.discrepancies(expected, actual)
+    assert rows["zero"].max_rel == np.inf and rows["zero"].scale == 0.0 and rows["half"].max_rel == 0.5
+    with pytest.raises(AssertionError) as info:
+        oracle.compare(expected, actual)
+    table = str(info.value).split("\n\n")[1]
+    assert [line.split()[0] for line in table.splitlines()[1:]] == ["zero", "half"]

@@ -103,3 +103,22 @@ def test_golden_into_a_path_through_a_file_is_a_usage_error(tmp_path, capsys):
             oracle.main(["golden", str(directory)])
         assert exit_info.value.code == 2
         assert f"golden: {directory}: a file is in the way of the directory" in capsys.readouterr().err
+
+
+def test_torch_oracle_fails_a_golden_file_off_by_more_than_its_tolerance(tmp_path, capsys):
+    pytest.importorskip("torch", reason="torch is not installed: examples/torch_oracle.py needs it")
+    script = load_example("torch_oracle")
+    case = oracle.random_case(0, n=2, m=1, M=2, B=2, T=1, hidden=(3,), batch=2)
+    path = tmp_path / "off.npz"
+    oracle.export(path, case, {k: v * (1 + 1e-6) for k, v in oracle.evaluate(case).items()})
+    assert script.main([str(path)]) == 1
+    printed = capsys.readouterr().out
+    assert "FAIL (tolerance 1e-10):" in printed and f"off ({path}, its stored outputs):" in printed
+
+
+def test_torch_oracle_lists_the_keys_by_pattern_then_layer():
+    pytest.importorskip("torch", reason="torch is not installed: examples/torch_oracle.py needs it")
+    order = load_example("torch_oracle")._key_order
+    keys = ["dJ/policy/b10", "dJ/policy/W10", "dJ/policy/b0", "dJ/policy/W2", "dJ/policy/W0", "J", "eta"]
+    assert sorted(keys, key=order) == ["eta", "J", "dJ/policy/W0", "dJ/policy/b0", "dJ/policy/W2", "dJ/policy/W10",
+                                       "dJ/policy/b10"]

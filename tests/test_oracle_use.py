@@ -188,3 +188,9 @@ def test_random_case_refuses_a_scalar_that_is_no_number(name, value):
 def test_select_names_an_argument_that_is_no_mapping():
     with pytest.raises(ValueError, match="select expected: expected a mapping"):
         oracle.select(None, ["eta"])
+
+
+def test_compare_of_a_single_key_does_not_ask_about_the_case():
+    with pytest.raises(AssertionError) as info:
+        oracle.compare({"J": np.array(1.0)}, {"J": np.array(2.0)})
+    assert "1 of 1 keys differ" in str(info.value) and "every key differs" not in str(info.value)

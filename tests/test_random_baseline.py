@@ -3,8 +3,10 @@ tests/test_example_scripts.py)."""
 
 from __future__ import annotations
 
+import gymnasium
 import numpy as np
 import pytest
+from gymnasium import spaces
 
 from dove_ref.flags import positive_int, seed_int
 from tests.builders import load_example
@@ -62,3 +64,69 @@ def test_an_env_with_a_nan_reward_stops_the_baseline_with_its_message():
     baseline = load_example("random_baseline")
     with pytest.raises(SystemExit, match=r"^# failed: seed 0, episode 2, step 1: env.step: reward: expected finite"):
         baseline.main([ENV_ID, "--episodes", "3"])
+
+
+class ActionRewardEnv(gymnasium.Env):
+    """Reward = the action, observation always 0: a return is the sum of the actions taken."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (2,))
+    action_space = spaces.Box(-1.0, 1.0, (1,))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(2, dtype=np.float32), {}
+
+    def step(self, action):
+        return np.zeros(2, dtype=np.float32), float(action[0]), False, False, {}
+
+
+@pytest.fixture
+def action_reward_env():
+    env_id = "DoveTestActionReward-v0"
+    gymnasium.register(env_id, entry_point=ActionRewardEnv, max_episode_steps=3, disable_env_checker=True)
+    yield env_id
+    gymnasium.registry.pop(env_id)
+
+
+def _sampled_sum(seed: int, steps: int) -> float:
+    box = spaces.Box(-1.0, 1.0, (1,))
+    box.seed(seed)
+    total = 0.0
+    for _ in range(steps):
+        total += float(box.sample()[0])
+    return total
+
+
+def test_random_actions_are_drawn_from_the_action_space_seeded_by_the_seed(action_reward_env):
+    """Each seed draws its own actions: with action_space.seed(0) every seed would take seed 0's actions."""
+    baseline = load_example("random_baseline")
+    returns = {seed: baseline.baseline_returns(action_reward_env, 1, seed)[0] for seed in (0, 1)}
+    assert returns == {seed: _sampled_sum(seed, 3) for seed in (0, 1)}
+    assert returns[0] != returns[1]
+
+
+def test_n_stops_an_episode_after_exactly_n_steps(action_reward_env):
+    """--N 2 in an env whose time limit is 3: two actions summed, not three."""
+    baseline = load_example("random_baseline")
+    assert baseline.baseline_returns(action_reward_env, 1, 0, N=2) == [_sampled_sum(0, 2)]
+    assert baseline.baseline_returns(action_reward_env, 1, 0, N=1) == [_sampled_sum(0, 1)]
+
+
+def test_hold_runs_on_every_hopper_task_it_names():
+    baseline = load_example("random_baseline")
+    for task in ("hopper", "hopper_mbbl"):  # hopper_mujoco needs the mujoco extra
+        baseline.check_policy(task, "hold")
+    [total] = baseline.baseline_returns("hopper_mbbl", 1, 0, "hold", N=5)
+    assert np.isfinite(total)
+
+
+def test_hold_pose_is_pd_on_the_joint_angles_and_the_joint_rates():
+    """Hopper-v5's observation: z, torso angle, thigh/leg/foot angles (2:5), x/z/torso velocities (5:8), and the
+    three joints' rates (8:11); the torso's rate must not enter."""
+    baseline = load_example("random_baseline")
+    obs = np.zeros(11)
+    obs[2:5] = [0.01, -0.02, 0.0]
+    obs[5:8] = [3.0, -4.0, 5.0]  # body velocities: no part of the joints' PD
+    obs[8:11] = [1.0, -2.0, 0.5]
+    np.testing.assert_allclose(baseline.hold_pose(obs), [-8 * 0.01 - 0.2, 8 * 0.02 + 0.4, -0.1], rtol=1e-12)
+    assert np.array_equal(baseline.hold_pose(np.full(11, 10.0)), [-1.0, -1.0, -1.0])  # clipped to the Box
