@@ -239,12 +239,14 @@ def plot_sweep(sweep_dir: Path, metric: str = "return") -> Path:
 def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bool = True) -> str:
     """A Markdown table of a sweep's runs: per (variant, seed), the first episode with a reward (if the
     task has a goal, `goal`), `metric` (a key of the runs' records) in every episode, its mean over the last
-    `last` episodes, and seconds. A run stopped by a DivergenceError says so after its last episode."""
+    `last` episodes (or as many as the longest run has), and seconds. A run stopped by a DivergenceError says
+    so after its last episode."""
+    runs = [run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric) for summary in summaries]
+    last = _shown_last(runs, last)
     first_column = " first reward episode |" if goal else ""
     header = f"| variant | seed |{first_column} {metric} per episode | mean, last {last} | seconds |"
     rows = [header, "|---|---|" + ("---|" if goal else "") + "---|---|---|"]
-    for summary in summaries:
-        values = run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric)
+    for summary, values in zip(summaries, runs):
         first = f" {summary['first_reward_episode'] or '-'} |" if goal else ""
         stopped = ["(stopped: diverged)"] if summary.get("stopped") else []
         per_episode = " ".join([f"{v:.3g}" for v in values] + stopped)
@@ -254,17 +256,23 @@ def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bo
 
 
 def variant_table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
-    """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes, and its range
-    ('-' if a run of the variant stopped before its first episode ended, as its own mean in `table`)."""
+    """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes (as in `table`),
+    and its range ('-' if a run of the variant stopped before its first episode ended, as its own mean in `table`)."""
+    runs = [run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric) for summary in summaries]
+    last = _shown_last(runs, last)
     tails: dict[str, list[float]] = {}
-    for summary in summaries:
-        values = run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric)
+    for summary, values in zip(summaries, runs):
         tails.setdefault(summary["variant"], []).append(_last_mean(values, last))
-    rows = [f"| variant | runs | {metric}, mean of the last {last} episodes over the runs | lowest | highest |",
+    episodes = f"{last} episodes" if last != 1 else "episode"
+    rows = [f"| variant | runs | {metric}, mean of the last {episodes} over the runs | lowest | highest |",
             "|---|---|---|---|---|"]
     rows += [f"| {variant} | {len(t)} | " + " | ".join(_cell(f(t)) for f in (np.mean, np.min, np.max)) + " |"
              for variant, t in tails.items()]  # nan-propagating: '-' if a run has no episode
     return "\n".join(rows)
+
+
+def _shown_last(runs: list[list[float]], last: int) -> int:  # 2 episodes have no mean of the last 3
+    return min(last, max(map(len, runs))) if any(runs) else last
 
 
 def _last_mean(values: list[float], last: int) -> float:

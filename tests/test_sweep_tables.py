@@ -22,7 +22,7 @@ def test_the_sweep_command_prints_a_table_per_metric_and_names_a_wrong_one(capsy
     out = capsys.readouterr().out
     assert "| variant | seed | first reward episode | return per episode |" in out
     assert "| sigma per episode |" in out and "\n| dve | 0 | " in out
-    assert "| variant | runs | sigma, mean of the last 3 episodes over the runs | lowest | highest |" in out
+    assert "| variant | runs | sigma, mean of the last episode over the runs | lowest | highest |" in out
     assert set(records(tmp_path / "dve-seed0")[0]) == set(record_keys(TASKS["sparse_pendulum"].info_keys))
     with pytest.raises(SystemExit):
         main([*argv, "--metric", "sigmaa"])
@@ -73,7 +73,7 @@ def test_the_plot_command_refuses_a_metric_flag_given_twice(tmp_path, capsys):
 def test_a_table_of_a_task_without_a_goal_has_no_reward_column(tmp_path):
     summaries = sweep("sparse_pendulum", ["dve"], [0], tmp_path, overrides={"K": 1, **TINY}, workers=1)
     header, rule, row = table(tmp_path, summaries, "return", goal=False).splitlines()
-    assert header == "| variant | seed | return per episode | mean, last 3 | seconds |" and rule.count("|") == 6
+    assert header == "| variant | seed | return per episode | mean, last 1 | seconds |" and rule.count("|") == 6
     assert row.count("|") == 6
 
 
@@ -95,6 +95,17 @@ def test_the_tables_average_the_last_episodes_of_a_run_longer_than_last(tmp_path
     rows = table(tmp_path, summaries, "return", goal=False).splitlines()
     assert rows[2:] == ["| dve | 0 | 1 2 3 4 5 | 4 | 1 |", "| dve | 1 | 10 | 10 | 1 |"]
     assert variant_table(tmp_path, summaries, "return").splitlines()[2] == "| dve | 2 | 7 | 4 | 10 |"
+    assert "| mean, last 3 |" in rows[0]
+
+
+def test_the_tables_of_runs_shorter_than_last_say_how_many_episodes_they_average(tmp_path):
+    """A sweep of 2 episodes: its header said 'mean, last 3'."""
+    summaries = fake_sweep(tmp_path, {("dve", 0): [1.0, 2.0], ("dve", 1): [10.0]})
+    header, _, *rows = table(tmp_path, summaries, "return", goal=False).splitlines()
+    assert header == "| variant | seed | return per episode | mean, last 2 | seconds |"
+    assert rows == ["| dve | 0 | 1 2 | 1.5 | 1 |", "| dve | 1 | 10 | 10 | 1 |"]
+    assert variant_table(tmp_path, summaries, "return").splitlines()[0] == (
+        "| variant | runs | return, mean of the last 2 episodes over the runs | lowest | highest |")
 
 
 def test_the_sweep_plot_draws_mean_and_std_over_seeds_to_the_longest_run(tmp_path, monkeypatch):
