@@ -241,8 +241,7 @@ def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bo
     task has a goal, `goal`), `metric` (a key of the runs' records) in every episode, its mean over the last
     `last` episodes (or as many as the longest run has), and seconds. A run stopped by a DivergenceError says
     so after its last episode."""
-    runs = [run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric) for summary in summaries]
-    last = _shown_last(runs, last)
+    runs, last = _runs_metric(out, summaries, metric, last)
     first_column = " first reward episode |" if goal else ""
     header = f"| variant | seed |{first_column} {metric} per episode | mean, last {last} | seconds |"
     rows = [header, "|---|---|" + ("---|" if goal else "") + "---|---|---|"]
@@ -258,8 +257,7 @@ def table(out: Path, summaries: list[dict], metric: str, last: int = 3, goal: bo
 def variant_table(out: Path, summaries: list[dict], metric: str, last: int = 3) -> str:
     """Per variant: the mean over its runs of their `metric`'s mean over the last `last` episodes (as in `table`),
     and its range ('-' if a run of the variant stopped before its first episode ended, as its own mean in `table`)."""
-    runs = [run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric) for summary in summaries]
-    last = _shown_last(runs, last)
+    runs, last = _runs_metric(out, summaries, metric, last)
     tails: dict[str, list[float]] = {}
     for summary, values in zip(summaries, runs):
         tails.setdefault(summary["variant"], []).append(_last_mean(values, last))
@@ -271,8 +269,11 @@ def variant_table(out: Path, summaries: list[dict], metric: str, last: int = 3) 
     return "\n".join(rows)
 
 
-def _shown_last(runs: list[list[float]], last: int) -> int:  # 2 episodes have no mean of the last 3
-    return min(last, max(map(len, runs))) if any(runs) else last
+def _runs_metric(out: Path, summaries: list[dict], metric: str, last: int) -> tuple[list[list[float]], int]:
+    """Each run's `metric` per episode, and the episodes the tables average: `last`, or the longest run's if fewer
+    (2 episodes have no mean of the last 3)."""
+    runs = [run_metric(sweep_run_dir(out, summary["variant"], summary["seed"]), metric) for summary in summaries]
+    return runs, min(last, max(map(len, runs))) if any(runs) else last
 
 
 def _last_mean(values: list[float], last: int) -> float:
